@@ -1,0 +1,106 @@
+"""A composer Environment that steps MuJoCo in C between the 500 Hz control ticks.
+
+Stock `composer.Environment.step` runs Python hooks and the observation updater around every physics substep
+(2500 per agent step here), which costs 1.3-1.9x raw `mj_step` (shared/research/dmc_torchrl_facts.md). The Trot task
+only acts at its control ticks and its observables only sample on ticks, so `LaelapsEnvironment.step` runs, per tick,
+`task.control_tick` and then `substeps_per_tick` physics steps in one C call, and advances the observation updater
+by the same count. The sequence mj_step2, mj_step x (k-1), mj_step1 is exactly what k calls of dm_control's
+legacy `Physics.step()` do, so the trajectory is the same as the per-substep path (`fast_path=False`); a test checks it.
+"""
+
+from __future__ import annotations
+
+import dm_env
+import mujoco
+from dm_control import composer
+
+_SUBSTEP_HOOKS = ("before_substep", "after_substep")
+
+
+class LaelapsEnvironment(composer.Environment):
+    """`composer.Environment` for `laelaps_dmc.tasks.Trot` with the multi-rate fast path.
+
+    Args:
+      task: a Trot task (anything with `control_tick`, `substeps_per_tick`, `ticks_per_control_step`).
+      fast_path: True steps MuJoCo in C between control ticks; False uses composer's per-substep loop, where the
+        task's `before_substep` runs the ticks (the reference the fast path is tested against).
+      **kwargs: passed to `composer.Environment`.
+    """
+
+    def __init__(self, task, *, fast_path: bool = True, **kwargs):
+        kwargs.setdefault("recompile_mjcf_every_episode", False)
+        kwargs.setdefault("strip_singleton_obs_buffer_dim", True)
+        self._fast_path = bool(fast_path)
+        super().__init__(task, **kwargs)
+        if self._fast_path:
+            self._check_no_substep_hooks()
+
+    @property
+    def fast_path(self) -> bool:
+        return self._fast_path
+
+    def _check_no_substep_hooks(self):
+        for entity in self._task.root_entity.iter_entities():
+            for hook in _SUBSTEP_HOOKS:
+                if getattr(type(entity), hook) is not getattr(composer.Entity, hook):
+                    raise ValueError(f"{type(entity).__name__}.{hook} is a per-substep hook, which the fast path "
+                                     "skips; build the environment with fast_path=False")
+        if type(self._task).after_substep is not composer.Task.after_substep:
+            raise ValueError("the task's after_substep hook would be skipped by the fast path; use fast_path=False")
+
+    def add_extra_hook(self, hook_name, hook_callable):
+        if self._fast_path and hook_name in _SUBSTEP_HOOKS:
+            raise ValueError(f"extra {hook_name!r} hooks are skipped by the fast path; use fast_path=False")
+        super().add_extra_hook(hook_name, hook_callable)
+
+    def _advance_observations(self, n_substeps: int):
+        """Same as `n_substeps` calls of `Updater.update()` when no observable is due strictly inside the span."""
+        updater = self._observation_updater
+        if n_substeps > 1:
+            updater._step_counter += n_substeps - 1  # pylint: disable=protected-access
+        if n_substeps > 0:
+            updater.update()
+
+    def _check_observation_schedule(self):
+        updater = self._observation_updater
+        for enabled in updater._enabled_list:  # pylint: disable=protected-access
+            if enabled.update_schedule and enabled.update_schedule[0][0] <= updater._step_counter:  # pylint: disable=protected-access
+                raise RuntimeError("an observable fell due between control ticks, which the fast path cannot "
+                                   "sample; give it an update_interval that is a multiple of the tick, or use "
+                                   "fast_path=False")
+
+    def step(self, action):
+        if not self._fast_path:
+            return super().step(action)
+        if self._reset_next_step:
+            self._reset_next_step = False
+            return self.reset()
+
+        task = self._task
+        physics = self._physics
+        self._hooks.before_step(self._physics_proxy, action, self._random_state)
+        self._observation_updater.prepare_for_next_control_step()
+        model, data = physics.model.ptr, physics.data.ptr
+        k = task.substeps_per_tick
+        n_ticks = task.ticks_per_control_step
+        with physics.check_invalid_state():  # raises PhysicsError on divergence, like Physics.step()
+            for i in range(n_ticks):
+                task.control_tick(self._physics_proxy)
+                mujoco.mj_step2(model, data)
+                if k > 1:
+                    mujoco.mj_step(model, data, k - 1)
+                mujoco.mj_step1(model, data)
+                # The final substep's update waits until after the after_step hooks, as in composer.
+                self._advance_observations(k if i < n_ticks - 1 else k - 1)
+        self._hooks.after_step(self._physics_proxy, self._random_state)
+        self._observation_updater.update()
+        self._check_observation_schedule()
+
+        reward = task.get_reward(self._physics_proxy)
+        discount = task.get_discount(self._physics_proxy)
+        terminating = task.should_terminate_episode(self._physics_proxy) or physics.time() >= self._time_limit
+        obs = self._observation_updater.get_observation()
+        if not terminating:
+            return dm_env.TimeStep(dm_env.StepType.MID, reward, discount, obs)
+        self._reset_next_step = True
+        return dm_env.TimeStep(dm_env.StepType.LAST, reward, discount, obs)
