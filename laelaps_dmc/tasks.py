@@ -33,7 +33,7 @@ ENERGY_TERMS = ("total", "mechanical", "none", "joint_accel")
 ACTION_LOWER_PER_LEG = np.array([-0.10, -0.58, 0.0])
 ACTION_UPPER_PER_LEG = np.array([0.10, -0.45, 0.10])
 #: The constant trotting action of `nominal_action` (x0, y0, a) per leg [m].
-NOMINAL_LEG_ACTION = np.array([0.0, -0.53, 0.05])
+NOMINAL_LEG_ACTION = np.array([0.0, -0.52, 0.06])
 ACTION_NAMES = tuple(f"{leg}/{p}" for leg in LEGS for p in ("x0", "y0", "a"))
 
 #: PV gains (hip, knee) at 500 Hz: stiffness [N m / rad] and damping [N m s / rad]; see BUILD_NOTES.md.
@@ -206,7 +206,7 @@ class Trot(composer.Task):
 
     @property
     def nominal_action(self) -> np.ndarray:
-        """A constant trotting action: x0 = 0, y0 = -0.53 m, a = 0.05 m on every leg (V_st = 0.2 m/s)."""
+        """A constant trotting action: x0 = 0, y0 = -0.52 m, a = 0.06 m on every leg (V_st = 2a / T_st = 0.24 m/s)."""
         return np.tile(NOMINAL_LEG_ACTION, 4)
 
     @property
