@@ -82,7 +82,7 @@ class Treadmill(_TrottingArena):
 
     _BELT_ARMATURE = 1e6
 
-    def _build(self, name: str = "treadmill", belt_speed: float = 0.2, deck_length: float = 3.0,
+    def _build(self, name: str = "treadmill", belt_speed: float = 0.15, deck_length: float = 3.0,
                deck_width: float = 1.0, deck_height: float = 0.10):
         super()._build(name=name)
         for label, value in (("belt_speed", belt_speed), ("deck_length", deck_length), ("deck_width", deck_width),

@@ -31,6 +31,7 @@ class LaelapsEnvironment(composer.Environment):
         kwargs.setdefault("recompile_mjcf_every_episode", False)
         kwargs.setdefault("strip_singleton_obs_buffer_dim", True)
         self._fast_path = bool(fast_path)
+        self._tick_callbacks = []
         super().__init__(task, **kwargs)
         if self._fast_path:
             self._check_no_substep_hooks()
@@ -52,6 +53,26 @@ class LaelapsEnvironment(composer.Environment):
         if self._fast_path and hook_name in _SUBSTEP_HOOKS:
             raise ValueError(f"extra {hook_name!r} hooks are skipped by the fast path; use fast_path=False")
         super().add_extra_hook(hook_name, hook_callable)
+
+    def add_tick_callback(self, callback):
+        """Calls `callback(physics)` after every control tick (every `task.pv_timestep` of simulated time).
+
+        For observers only (rendering, logging): a callback must not change the physics state. Works on both the
+        fast and the per-substep path.
+        """
+        if not callable(callback):
+            raise ValueError(f"tick callback {callback!r} is not callable")
+        self._tick_callbacks.append(callback)
+
+    def remove_tick_callback(self, callback):
+        self._tick_callbacks.remove(callback)
+
+    def _substep(self, action):
+        super()._substep(action)
+        # Per-substep path: the tick ends after every `substeps_per_tick` substeps.
+        if self._tick_callbacks and self._task._substep % self._task.substeps_per_tick == 0:  # pylint: disable=protected-access
+            for callback in self._tick_callbacks:
+                callback(self._physics_proxy)
 
     def _advance_observations(self, n_substeps: int):
         """Same as `n_substeps` calls of `Updater.update()` when no observable is due strictly inside the span."""
@@ -92,6 +113,8 @@ class LaelapsEnvironment(composer.Environment):
                 mujoco.mj_step1(model, data)
                 # The final substep's update waits until after the after_step hooks, as in composer.
                 self._advance_observations(k if i < n_ticks - 1 else k - 1)
+                for callback in self._tick_callbacks:
+                    callback(self._physics_proxy)
         self._hooks.after_step(self._physics_proxy, self._random_state)
         self._observation_updater.update()
         self._check_observation_schedule()
