@@ -32,7 +32,7 @@ Sources of every number: BUILD_NOTES.md, "Model parameters". -->
         <joint limited="false" damping="0.0"/>
       </default>
       <default class="ankle">
-        <joint range="-0.44 0" damping="0.05"/>
+        <joint range="-0.44 0" damping="0.05" solreflimit="0.002 1"/>
       </default>
       <default class="ankle_spring">
         <tendon stiffness="26480" damping="0.1" width="0.004" rgba="0.9 0.7 0.1 1"/>

@@ -74,13 +74,23 @@ class LaelapsEnvironment(composer.Environment):
             for callback in self._tick_callbacks:
                 callback(self._physics_proxy)
 
-    def _advance_observations(self, n_substeps: int):
-        """Same as `n_substeps` calls of `Updater.update()` when no observable is due strictly inside the span."""
+    def _next_observation_due(self) -> float:
+        """Updater step count at which the next enabled observable samples (inf when none is scheduled)."""
+        schedules = [e.update_schedule[0][0] for e in self._observation_updater._enabled_list  # pylint: disable=protected-access
+                     if e.update_schedule]
+        return min(schedules) if schedules else float("inf")
+
+    def _advance_observations(self, n_substeps: int, next_due: float) -> float:
+        """Same as `n_substeps` calls of `Updater.update()`, given that no observable falls due strictly inside the
+        span (checked at the end of the step). Returns the new next-due step count."""
         updater = self._observation_updater
-        if n_substeps > 1:
-            updater._step_counter += n_substeps - 1  # pylint: disable=protected-access
-        if n_substeps > 0:
-            updater.update()
+        target = updater._step_counter + n_substeps  # pylint: disable=protected-access
+        if n_substeps == 0 or target < next_due:
+            updater._step_counter = target  # pylint: disable=protected-access
+            return next_due
+        updater._step_counter = target - 1  # pylint: disable=protected-access
+        updater.update()
+        return self._next_observation_due()
 
     def _check_observation_schedule(self):
         updater = self._observation_updater
@@ -104,6 +114,7 @@ class LaelapsEnvironment(composer.Environment):
         model, data = physics.model.ptr, physics.data.ptr
         k = task.substeps_per_tick
         n_ticks = task.ticks_per_control_step
+        next_due = self._next_observation_due()
         with physics.check_invalid_state():  # raises PhysicsError on divergence, like Physics.step()
             for i in range(n_ticks):
                 task.control_tick(self._physics_proxy)
@@ -112,7 +123,7 @@ class LaelapsEnvironment(composer.Environment):
                     mujoco.mj_step(model, data, k - 1)
                 mujoco.mj_step1(model, data)
                 # The final substep's update waits until after the after_step hooks, as in composer.
-                self._advance_observations(k if i < n_ticks - 1 else k - 1)
+                next_due = self._advance_observations(k if i < n_ticks - 1 else k - 1, next_due)
                 for callback in self._tick_callbacks:
                     callback(self._physics_proxy)
         self._hooks.after_step(self._physics_proxy, self._random_state)

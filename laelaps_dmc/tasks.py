@@ -124,6 +124,7 @@ class Trot(composer.Task):
         dt = self._robot.drivetrain
         self._ratio_n = dt.per_actuator("ratio", ACTUATOR_JOINT_TYPES)
         self._torque_limit = dt.per_actuator("torque_limit", ACTUATOR_JOINT_TYPES)
+        self._neg_torque_limit = -self._torque_limit
         self._k_t = dt.per_actuator("torque_constant", ACTUATOR_JOINT_TYPES)
         self._resistance = dt.per_actuator("winding_resistance", ACTUATOR_JOINT_TYPES)
 
@@ -314,7 +315,8 @@ class Trot(composer.Task):
         q = self._qpos[self._qpos_adr]
         qd = self._qvel[self._dof_adr]
         tau = self._kp * (self._q_des[k] - q) + self._kv * (self._qdot_des[k] - qd)
-        np.clip(tau, -self._torque_limit, self._torque_limit, out=tau)
+        # np.maximum/np.minimum: np.clip costs several microseconds on 8-vectors, 250 times per step.
+        np.minimum(np.maximum(tau, self._neg_torque_limit, out=tau), self._torque_limit, out=tau)
         self._ctrl[self._act_idx] = tau
         self._tau_log[k] = tau
         self._qdot_log[k] = qd
