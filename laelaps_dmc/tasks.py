@@ -33,7 +33,7 @@ ENERGY_TERMS = ("total", "mechanical", "none", "joint_accel")
 ACTION_LOWER_PER_LEG = np.array([-0.10, -0.58, 0.0])
 ACTION_UPPER_PER_LEG = np.array([0.10, -0.45, 0.10])
 #: The constant trotting action of `nominal_action` (x0, y0, a) per leg [m].
-NOMINAL_LEG_ACTION = np.array([0.0, -0.52, 0.06])
+NOMINAL_LEG_ACTION = np.array([-0.02, -0.52, 0.06])
 ACTION_NAMES = tuple(f"{leg}/{p}" for leg in LEGS for p in ("x0", "y0", "a"))
 
 #: PV gains (hip, knee) at 500 Hz: stiffness [N m / rad] and damping [N m s / rad]; see BUILD_NOTES.md.
@@ -150,6 +150,7 @@ class Trot(composer.Task):
         self._substep = 0
         self._tick_count = 0
         self._metrics = types.MappingProxyType({})
+        self._action = self.nominal_action
         self._reward = 0.0
         self._fallen = False
         self._off_track = False
@@ -207,13 +208,18 @@ class Trot(composer.Task):
 
     @property
     def nominal_action(self) -> np.ndarray:
-        """A constant trotting action: x0 = 0, y0 = -0.52 m, a = 0.06 m on every leg (V_st = 2a / T_st = 0.24 m/s)."""
+        """A constant trotting action: x0 = -0.02 m, y0 = -0.52 m, a = 0.06 m on every leg (V_st = 2a / T_st = 0.24 m/s)."""
         return np.tile(NOMINAL_LEG_ACTION, 4)
 
     @property
     def metrics(self):
         """Read-only mapping of this agent step's energies, distances and reward terms (see BUILD_NOTES.md)."""
         return self._metrics
+
+    @property
+    def last_action(self) -> np.ndarray:
+        """The (clipped) action of the current agent step."""
+        return self._action.copy()
 
     @property
     def last_step_samples(self):
@@ -288,6 +294,7 @@ class Trot(composer.Task):
 
     def before_step(self, physics, action, random_state):
         action = self.validate_action(action)
+        self._action = action
         if self._x_start is None:
             self._x_start, _ = self._position(physics)
         self._x_prev, self._y_prev = self._position(physics)

@@ -1,0 +1,229 @@
+"""Issue 3: the trotting tasks through the environment: rates, observations, reward, episodes, suite, viewer."""
+
+import mujoco
+import numpy as np
+import pytest
+from dm_control.viewer import runtime
+
+from laelaps_dmc import energy, suite
+from laelaps_dmc.observations import IMU_KEYS, flatten_observation
+
+
+def _env(task="trot_energy", seed=0, **kwargs):
+    env = suite.load("laelaps", task, task_kwargs={"random": seed, **kwargs.pop("task_kwargs", {})}, **kwargs)
+    env.reset()
+    return env
+
+
+def test_rates_are_the_papers():
+    task = _env().task
+    assert task.physics_timestep == pytest.approx(0.0002)
+    assert task.pv_timestep == pytest.approx(0.002)
+    assert task.control_timestep == pytest.approx(0.5)
+    assert task.physics_steps_per_control_step == 2500 and task.ticks_per_control_step == 250
+    assert task.substeps_per_tick == 10
+
+
+def test_observation_spec_is_90_numbers_of_imu_history():
+    env = _env()
+    spec = env.observation_spec()
+    assert list(spec) == sorted(IMU_KEYS) or set(spec) == set(IMU_KEYS)
+    assert all(spec[k].shape == (10, 3) for k in IMU_KEYS)
+    assert sum(int(np.prod(spec[k].shape)) for k in spec) == 90
+    assert flatten_observation(env.reset().observation).shape == (90,)
+    with_progress = _env(task_kwargs={"step_progress": True})
+    assert "step_progress" in with_progress.observation_spec()
+    assert flatten_observation(with_progress.reset().observation).shape == (91,)
+
+
+def test_a_new_imu_frame_every_50_ms():
+    env = _env()
+    sensor = env.task.robot.imu_sensors["velocity"]
+    samples = []
+    env.add_tick_callback(lambda physics: samples.append(
+        (physics.time(), physics.bind(sensor).sensordata.copy())))
+    env.step(env.task.nominal_action)
+    ts = env.step(env.task.nominal_action)
+    frames = ts.observation["laelaps/imu_velocity"]
+    times = np.array([t for t, _ in samples])
+    values = np.array([v for _, v in samples])
+    # The 10 frames of the second step are the samples at 0.55, 0.60, ..., 1.00 s, oldest first.
+    for i, t_frame in enumerate(0.55 + 0.05 * np.arange(10)):
+        k = int(np.argmin(np.abs(times - t_frame)))
+        assert times[k] == pytest.approx(t_frame, abs=1e-9)
+        np.testing.assert_allclose(frames[i], values[k], atol=1e-12)
+    assert not np.allclose(frames[0], frames[-1])
+
+
+def test_fast_path_gives_the_per_substep_trajectory():
+    fast, slow = _env(), _env(environment_kwargs={"fast_path": False})
+    rng = np.random.default_rng(0)
+    spec = fast.action_spec()
+    for _ in range(3):
+        action = rng.uniform(spec.minimum, spec.maximum)
+        ts_fast, ts_slow = fast.step(action), slow.step(action)
+        np.testing.assert_array_equal(fast.physics.data.qpos, slow.physics.data.qpos)
+        np.testing.assert_array_equal(fast.physics.data.qvel, slow.physics.data.qvel)
+        for k in IMU_KEYS:
+            np.testing.assert_array_equal(ts_fast.observation[k], ts_slow.observation[k])
+        assert ts_fast.reward == ts_slow.reward
+        assert dict(fast.task.metrics) == pytest.approx(dict(slow.task.metrics), nan_ok=True)
+
+
+def test_energy_and_reward_terms_follow_their_equations():
+    env = _env(task_kwargs={"init_yaw_noise": 0.0})
+    task = env.task
+    trunk = task.robot.trunk
+    x_start = env.physics.bind(trunk).xpos[0]
+    total = 0.0
+    for _ in range(4):
+        x_prev, y_prev = env.physics.bind(trunk).xpos[:2].copy()
+        ts = env.step(task.nominal_action)
+        x, y = env.physics.bind(trunk).xpos[:2]
+        m = task.metrics
+        tau, qdot = task.last_step_samples
+        assert tau.shape == qdot.shape == (251, 8)
+        ratio = np.array([79.15384615, 98.0] * 4)
+        kt = np.array([task.robot.drivetrain.hip.torque_constant, task.robot.drivetrain.knee.torque_constant] * 4)
+        res = np.array([task.robot.drivetrain.hip.winding_resistance,
+                        task.robot.drivetrain.knee.winding_resistance] * 4)
+        p_act = np.abs((tau / ratio) * (qdot * ratio)).sum(axis=1)
+        p_el = ((tau / ratio / kt) ** 2 * res).sum(axis=1)
+        assert m["energy_mechanical"] == pytest.approx(energy.simpson(p_act, 0.002), rel=1e-6)
+        assert m["energy_electrical"] == pytest.approx(energy.simpson(p_el, 0.002), rel=1e-6)
+        assert m["energy_total"] == pytest.approx(m["energy_mechanical"] + m["energy_electrical"])
+        total += m["energy_total"]
+        assert m["episode_energy_total"] == pytest.approx(total)
+        dx_ep = x - x_start
+        assert m["episode_distance"] == pytest.approx(dx_ep)
+        assert m["reward_x"] == pytest.approx(35 * abs(x - x_prev))
+        assert m["reward_y"] == pytest.approx(-15 * (abs(y) - abs(y_prev)))
+        assert m["reward_energy"] == pytest.approx(-3e-4 * m["energy_total"] / (max(dx_ep, 0) + 0.05))
+        assert ts.reward == pytest.approx(m["reward_x"] + m["reward_y"] + m["reward_energy"])
+        assert m["cost_of_transport"] == pytest.approx(total / (40.0 * 9.81 * dx_ep), rel=1e-3)
+    # The torques really were saturated at the drivetrain limits and never beyond.
+    assert np.all(np.abs(tau[:, 0::2]) <= 70.21 + 1e-9) and np.all(np.abs(tau[:, 1::2]) <= 109.76 + 1e-9)
+
+
+@pytest.mark.parametrize("task_name,term", [("trot", "none"), ("trot_mech_energy", "mechanical"),
+                                            ("trot_joint_accel", "joint_accel")])
+def test_reward_variants(task_name, term):
+    env = _env(task_name)
+    ts = env.step(env.task.nominal_action)
+    m = env.task.metrics
+    if term == "none":
+        assert m["reward_energy"] == 0.0
+    elif term == "mechanical":
+        assert m["reward_energy"] == pytest.approx(
+            -3e-4 * m["energy_mechanical"] / (max(m["episode_distance"], 0) + 0.05))
+    else:
+        _, qdot = env.task.last_step_samples
+        integral = np.sum((np.diff(qdot, axis=0) / 0.002) ** 2) * 0.002
+        assert m["reward_energy"] == pytest.approx(-2.5e-7 * integral) and integral > 0
+    assert ts.reward == pytest.approx(m["reward_x"] + m["reward_y"] + m["reward_energy"])
+
+
+def test_nominal_action_trots_forward_on_the_floor():
+    env = _env("trot_energy")
+    for _ in range(20):  # 10 s
+        ts = env.step(env.task.nominal_action)
+        assert not ts.last()
+        assert env.task.metrics["ik_clipped"] == 0
+    assert env.task.metrics["episode_distance"] >= 1.0
+    assert 0.5 < env.task.metrics["cost_of_transport"] < 10
+
+
+def test_nominal_action_stays_on_the_treadmill():
+    env = _env("treadmill_trot_energy")
+    for _ in range(20):
+        ts = env.step(env.task.nominal_action)
+        assert not ts.last()
+    assert env.task.arena.robot_on_track(env.physics, env.physics.bind(env.task.robot.trunk).xpos[:2])
+    # Progress counts relative to the belt: the belt's travel plus the trunk's displacement.
+    belt = env.task.arena.belt_travel(env.physics)
+    assert belt == pytest.approx(0.15 * 10, rel=0.02)
+    trunk_dx = env.physics.bind(env.task.robot.trunk).xpos[0]
+    assert env.task.metrics["episode_distance"] == pytest.approx(belt + trunk_dx, abs=0.01)
+
+
+def test_bad_and_out_of_range_actions():
+    env = _env()
+    action = env.task.nominal_action.copy()
+    action[4] = np.nan
+    with pytest.raises(ValueError, match="RH/y0=nan"):
+        env.step(action)
+    action[4], action[9] = -0.5, np.inf
+    with pytest.raises(ValueError, match="LH/x0=inf"):
+        env.step(action)
+    with pytest.raises(ValueError, match=r"shape \(11,\)"):
+        env.step(np.zeros(11))
+    big = env.task.nominal_action.copy()
+    big[2], big[1] = 1.0, -2.0
+    env.step(big)
+    assert env.task.last_action[2] == pytest.approx(0.10) and env.task.last_action[1] == pytest.approx(-0.58)
+
+
+def test_a_fall_terminates_with_discount_zero_and_time_limit_truncates():
+    env = _env("trot", task_kwargs={"fall_height": 0.52})  # the trunk rides ~0.52 m high: soon a "fall"
+    spec = env.action_spec()
+    low = np.tile([0.0, -0.45, 0.0], 4)  # crouch: the trunk drops below the fall height
+    for _ in range(10):
+        ts = env.step(np.clip(low, spec.minimum, spec.maximum))
+        if ts.last():
+            break
+    assert ts.last() and ts.discount == 0.0 and env.task.metrics["fallen"] == 1.0
+    env = _env("trot", task_kwargs={"time_limit": 1.0})
+    steps = 0
+    while True:
+        ts = env.step(env.task.nominal_action)
+        steps += 1
+        if ts.last():
+            break
+    assert steps == 2 and ts.discount == 1.0
+
+
+def test_goal_ends_the_episode_with_success():
+    env = _env("trot", task_kwargs={"goal_distance": 0.2})
+    for _ in range(10):
+        ts = env.step(env.task.nominal_action)
+        if ts.last():
+            break
+    assert ts.last() and ts.discount == 1.0 and env.task.metrics["success"] == 1.0
+
+
+def test_seeded_episodes_repeat():
+    def trajectory(seed):
+        env = _env(seed=seed)
+        rng = np.random.default_rng(5)
+        spec = env.action_spec()
+        for _ in range(2):
+            env.step(rng.uniform(spec.minimum, spec.maximum))
+        return env.physics.data.qpos.copy()
+    np.testing.assert_array_equal(trajectory(3), trajectory(3))
+    assert not np.array_equal(trajectory(3), trajectory(4))  # the seed sets the initial heading
+
+
+def test_suite_names():
+    assert ("laelaps", "trot_energy") in suite.ALL_TASKS and len(suite.ALL_TASKS) == 5
+    assert set(suite.BENCHMARKING) <= set(suite.ALL_TASKS)
+    with pytest.raises(ValueError, match="valid tasks: .*trot_energy"):
+        suite.load("laelaps", "gallop")
+    with pytest.raises(ValueError, match="valid domains"):
+        suite.load("cheetah", "trot_energy")
+    with pytest.raises(ValueError, match="bad task_kwargs"):
+        suite.load("laelaps", "trot", task_kwargs={"no_such_argument": 1})
+    with pytest.raises(ValueError, match="multiple of"):
+        suite.load("laelaps", "trot", task_kwargs={"control_timestep": 0.4999})
+
+
+def test_viewer_runtime_drives_the_environment_without_a_display():
+    env = suite.load("laelaps", "trot_energy", task_kwargs={"random": 0})
+    rt = runtime.Runtime(environment=env, policy=lambda time_step: env.task.nominal_action)
+    times = []
+    for _ in range(4):
+        rt.tick(time_elapsed=1.0, paused=False)
+        times.append(env.physics.data.time)
+    assert rt.state == runtime.State.RUNNING
+    assert times[-1] > times[1] > 0.4  # one 0.5 s agent step per frame budget
+    assert rt._error_logger.errors_found is False  # pylint: disable=protected-access
+    mujoco.mj_forward(env.physics.model.ptr, env.physics.data.ptr)  # what the paused viewer does
