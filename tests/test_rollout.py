@@ -1,0 +1,193 @@
+"""Offscreen rollouts (issue 6): videos, strips, render-invariance of the trajectory, clear errors.
+
+Small sizes (64x48, 1 s at 10-30 fps, some without shadows) because the CI renders with Mesa llvmpipe on 2 cores.
+"""
+
+import os
+import sys
+import types
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import imageio.v3 as iio  # noqa: E402
+import imageio_ffmpeg  # noqa: E402
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+
+from laelaps_dmc import rollout, suite  # noqa: E402
+
+W, H = 64, 48
+
+
+def _env(seed=0, task="trot", **environment_kwargs):
+    return suite.load("laelaps", task, task_kwargs={"random": seed}, environment_kwargs=environment_kwargs)
+
+
+@pytest.fixture(scope="module")
+def nominal_1s():
+    """A rendered 1 s nominal rollout at 30 fps (kept frames), shared by several tests."""
+    env = _env(seed=3)
+    return rollout.render_episode(env, rollout.nominal_policy(env), seconds=1.0, fps=30, width=W, height=H)
+
+
+def test_frames_at_video_rate_between_agent_steps(nominal_1s):
+    r = nominal_1s
+    assert r.frames.shape == (30, H, W, 3) and r.frames.dtype == np.uint8
+    # Frame k at the control tick nearest k / fps (ticks every 2 ms), not once per 0.5 s agent step.
+    np.testing.assert_allclose(r.frame_times, np.arange(30) / 30, atol=0.001 + 1e-9)
+    assert len(r.times) == 3  # reset + 2 agent steps of 0.5 s
+    assert not r.ended_early and len(r.metrics) == 2 and "episode_distance" in r.metrics[-1]
+    # The picture changes between agent steps (the gait is animated) and the robot is in view (not a blank frame).
+    assert np.abs(np.diff(r.frames[:15].astype(int), axis=0)).sum(axis=(1, 2, 3)).min() > 0
+    assert r.frames[0].std() > 5
+    assert r.ms_per_frame > 0
+
+
+def test_mp4_and_gif_have_seconds_times_fps_frames(tmp_path, nominal_1s):
+    mp4, gif = tmp_path / "out.mp4", tmp_path / "out.gif"
+    rollout.write_video(mp4, nominal_1s.frames, fps=30)
+    rollout.write_video(gif, nominal_1s.frames, fps=30)
+    n_frames, secs = imageio_ffmpeg.count_frames_and_secs(str(mp4))
+    assert n_frames == 30 and secs == pytest.approx(1.0, abs=0.05)
+    gif_frames = iio.imread(gif, index=None)
+    assert gif_frames.shape == (30, H, W, 3)
+    # GIF stores 10 ms units: per-frame durations alternate 30/40 ms so the total stays 1 s.
+    assert sum(rollout.gif_durations_ms(30, 30)) == 1000
+
+
+def test_cli_writes_mp4_gif_and_strip(tmp_path, capsys):
+    mp4, gif, strip = tmp_path / "a.mp4", tmp_path / "b.gif", tmp_path / "sub" / "strip.png"
+    common = ["--seconds", "1", "--fps", "10", "--width", str(W), "--height", str(H), "--no-progress"]
+    assert rollout.main(common + ["--output", str(mp4), "--frames", str(strip), "--strip-count", "4"]) == 0
+    assert imageio_ffmpeg.count_frames_and_secs(str(mp4))[0] == 10
+    assert iio.imread(strip).shape == (H, 4 * W, 3)
+    assert rollout.main(common + ["--output", str(gif), "--policy", "random", "--seed", "1", "--no-shadows",
+                                  "--camera", "front"]) == 0
+    assert iio.imread(gif, index=None).shape[0] == 10
+    out = capsys.readouterr().out
+    assert "ms per frame" in out and "laelaps/front" in out and "episode_distance" in out
+
+
+def test_strip_only_renders_just_the_strip_frames(tmp_path):
+    strip = tmp_path / "strip.png"
+    assert rollout.main(["--seconds", "1", "--width", str(W), "--height", str(H), "--frames", str(strip),
+                         "--strip-count", "3", "--no-progress", "--no-shadows"]) == 0
+    assert iio.imread(strip).shape == (H, 3 * W, 3)
+    assert rollout.strip_indices(30, 3) == [0, 14, 29]
+    assert rollout.strip_indices(4, 6) == [0, 1, 2, 3]
+
+
+@pytest.mark.parametrize("policy", ["nominal", "random"])
+def test_rendering_does_not_change_the_trajectory(policy):
+    env_a, env_b = _env(seed=7), _env(seed=7)
+    rendered = rollout.render_episode(env_a, rollout.make_policy(policy, env_a, seed=5), seconds=1.0, fps=20,
+                                      width=W, height=H, shadows=False)
+    plain = rollout.rollout(env_b, rollout.make_policy(policy, env_b, seed=5), seconds=1.0)
+    assert rendered.frames.shape[0] == 20 and plain.frames is None
+    np.testing.assert_array_equal(rendered.actions, plain.actions)
+    np.testing.assert_array_equal(rendered.qpos, plain.qpos)  # bit for bit
+    np.testing.assert_array_equal(rendered.qvel, plain.qvel)
+    np.testing.assert_array_equal(rendered.rewards, plain.rewards)
+
+
+def test_rendering_on_the_per_substep_path_matches_too():
+    env_a, env_b = _env(seed=2, fast_path=False), _env(seed=2)
+    rendered = rollout.render_episode(env_a, rollout.nominal_policy(env_a), seconds=0.5, fps=10, width=W,
+                                      height=H, shadows=False)
+    plain = rollout.rollout(env_b, rollout.nominal_policy(env_b), seconds=0.5)
+    assert rendered.frames.shape[0] == 5
+    np.testing.assert_array_equal(rendered.qpos, plain.qpos)
+
+
+def test_camera_names_and_unknown_camera():
+    env = _env()
+    names = rollout.camera_names(env.physics)
+    assert {"laelaps/tracking", "laelaps/front", "top_camera"} <= set(names)
+    assert rollout.resolve_camera(env.physics, "front") == "laelaps/front"
+    assert rollout.resolve_camera(env.physics, "laelaps/tracking") == rollout.DEFAULT_CAMERA
+    with pytest.raises(ValueError, match=r"unknown camera 'side_cam'; valid cameras: ") as error:
+        rollout.render_episode(env, rollout.nominal_policy(env), seconds=0.5, camera="side_cam")
+    assert all(name in str(error.value) for name in names)
+
+
+def test_cli_unknown_camera_lists_valid_names(capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        rollout.main(["--camera", "nope", "--output", "unused.mp4"])
+    assert exit_info.value.code == 2
+    err = capsys.readouterr().err
+    assert "unknown camera 'nope'" in err and "laelaps/tracking" in err and "laelaps/front" in err
+    assert not os.path.exists("unused.mp4")
+
+
+def test_missing_policy_file(tmp_path, capsys):
+    missing = tmp_path / "no_such_policy.pt"
+    with pytest.raises(FileNotFoundError, match="policy file not found.*no_such_policy.pt"):
+        rollout.make_policy(str(missing), _env())
+    with pytest.raises(SystemExit):
+        rollout.main(["--policy", str(missing), "--output", str(tmp_path / "x.mp4")])
+    assert "policy file not found" in capsys.readouterr().err
+    assert not (tmp_path / "x.mp4").exists()
+
+
+def _corrupt(tmp_path):
+    path = tmp_path / "corrupt_policy.pt"
+    path.write_bytes(b"this is not a policy \x00\x01\x02")
+    return str(path)
+
+
+def test_corrupt_policy_file_with_the_real_loader(tmp_path):
+    try:
+        import laelaps_dmc.policy  # noqa: F401
+    except ImportError:
+        pytest.skip("laelaps_dmc.policy (training issue) not available yet")
+    with pytest.raises(ValueError, match="corrupt_policy.pt"):
+        rollout.make_policy(_corrupt(tmp_path), _env())
+
+
+def test_corrupt_policy_file_error_names_the_file(tmp_path, monkeypatch):
+    # Stand-in with load_policy's contract (ValueError, or whatever an unpickler raises, on a corrupt file).
+    fake = types.ModuleType("laelaps_dmc.policy")
+
+    def load_policy(path, device="cpu"):
+        raise EOFError("Ran out of input")
+
+    fake.load_policy = load_policy
+    monkeypatch.setitem(sys.modules, "laelaps_dmc.policy", fake)
+    path = _corrupt(tmp_path)
+    with pytest.raises(ValueError, match=r"corrupt_policy.pt.*not a valid trained policy.*Ran out of input"):
+        rollout.make_policy(path, _env())
+
+
+def test_trained_policy_is_used(tmp_path, monkeypatch):
+    fake = types.ModuleType("laelaps_dmc.policy")
+    calls = []
+
+    def load_policy(path, device="cpu"):
+        def policy(observation):
+            calls.append(sorted(observation))
+            return np.full(12, 0.0) + np.tile([0.0, -0.52, 0.05], 4)
+        return policy
+
+    fake.load_policy = load_policy
+    monkeypatch.setitem(sys.modules, "laelaps_dmc.policy", fake)
+    path = tmp_path / "policy.pt"
+    path.write_bytes(b"weights")
+    env = _env()
+    result = rollout.rollout(env, rollout.make_policy(str(path), env), seconds=1.0)
+    assert len(calls) == 2 and "laelaps/imu_rpy" in calls[0]
+    np.testing.assert_allclose(result.actions[0][2::3], 0.05)
+
+
+def test_loader_missing_gives_a_clear_error(tmp_path, monkeypatch):
+    monkeypatch.setitem(sys.modules, "laelaps_dmc.policy", None)  # import raises ImportError
+    path = tmp_path / "policy.pt"
+    path.write_bytes(b"weights")
+    with pytest.raises(RuntimeError, match="laelaps_dmc.policy.*not available.*nominal"):
+        rollout.make_policy(str(path), _env())
+
+
+def test_bad_output_names(tmp_path):
+    with pytest.raises(ValueError, match=r"\.mp4 or \.gif"):
+        rollout.VideoWriter(tmp_path / "x.avi", fps=30)
+    with pytest.raises(SystemExit):
+        rollout.main(["--frames", str(tmp_path / "strip.jpg")])
