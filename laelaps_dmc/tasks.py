@@ -33,12 +33,12 @@ ENERGY_TERMS = ("total", "mechanical", "none", "joint_accel")
 ACTION_LOWER_PER_LEG = np.array([-0.10, -0.58, 0.0])
 ACTION_UPPER_PER_LEG = np.array([0.10, -0.45, 0.10])
 #: The constant trotting action of `nominal_action` (x0, y0, a) per leg [m].
-NOMINAL_LEG_ACTION = np.array([-0.02, -0.52, 0.06])
+NOMINAL_LEG_ACTION = np.array([-0.04, -0.52, 0.06])
 ACTION_NAMES = tuple(f"{leg}/{p}" for leg in LEGS for p in ("x0", "y0", "a"))
 
 #: PV gains (hip, knee) at 500 Hz: stiffness [N m / rad] and damping [N m s / rad]; see BUILD_NOTES.md.
-DEFAULT_KP = (600.0, 600.0)
-DEFAULT_KV = (20.0, 30.0)
+DEFAULT_KP = (2000.0, 2000.0)
+DEFAULT_KV = (40.0, 60.0)
 
 
 def _check_positive(name, value):
@@ -208,7 +208,7 @@ class Trot(composer.Task):
 
     @property
     def nominal_action(self) -> np.ndarray:
-        """A constant trotting action: x0 = -0.02 m, y0 = -0.52 m, a = 0.06 m on every leg (V_st = 2a / T_st = 0.24 m/s)."""
+        """A constant trotting action: x0 = -0.04 m, y0 = -0.52 m, a = 0.06 m on every leg (V_st = 2a / T_st = 0.24 m/s)."""
         return np.tile(NOMINAL_LEG_ACTION, 4)
 
     @property
