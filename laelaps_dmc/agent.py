@@ -1,0 +1,171 @@
+"""SAC from TorchRL's own pieces, composed by small factories in the style of TorchRL's sota SAC example
+(`sota-implementations/sac/utils.py` in the torchrl 0.15 wheel), without its hydra entry point.
+
+  actor      MLP(obs -> 256 -> 256 -> 2 * 12, ReLU) -> NormalParamExtractor -> ProbabilisticActor(TanhNormal
+             scaled to the action bounds)
+  critics    2 x ValueOperator(MLP(obs + action -> 256 -> 256 -> 1, ReLU))   (SACLoss(num_qvalue_nets=2) vmaps them)
+  loss       SACLoss (v2, no V net), automatic entropy coefficient, target critics updated by SoftUpdate(tau)
+  replay     TensorDictReplayBuffer over LazyMemmapStorage (under the run's logdir) or LazyTensorStorage
+  collector  Collector (one env, in process) or MultiSyncCollector (N env processes feeding one learner)
+  optimisers Adam for actor, critics and log-alpha
+
+Hyper-parameter defaults and their sources: notes/training.md.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from typing import Callable, Optional, Sequence
+
+import torch
+from tensordict.nn import InteractionType, TensorDictModule
+from tensordict.nn.distributions import NormalParamExtractor
+from torch import nn, optim
+from torchrl.collectors import Collector, MultiSyncCollector
+from torchrl.data import LazyMemmapStorage, LazyTensorStorage, TensorDictReplayBuffer
+from torchrl.envs.utils import ExplorationType, set_exploration_type
+from torchrl.modules import MLP, ProbabilisticActor, ValueOperator
+from torchrl.modules.distributions import TanhNormal
+from torchrl.objectives import SoftUpdate
+from torchrl.objectives.sac import SACLoss
+
+from laelaps_dmc.torchrl_env import OBSERVATION_KEY
+
+ACTIVATIONS = {"relu": nn.ReLU, "tanh": nn.Tanh, "elu": nn.ELU}
+#: NormalParamExtractor settings of the actor (TorchRL sota SAC defaults); policy.py only needs the loc half.
+SCALE_MAPPING = "biased_softplus_1.0"
+SCALE_LB = 1e-4
+
+#: Keys a transition keeps in the replay buffer (everything SACLoss reads); metrics etc. go to the logs only.
+REPLAY_KEYS = (OBSERVATION_KEY, "action", ("next", OBSERVATION_KEY), ("next", "reward"), ("next", "done"),
+               ("next", "terminated"), ("next", "truncated"))
+
+
+def _activation(name: str):
+    try:
+        return ACTIVATIONS[name]
+    except KeyError:
+        raise ValueError(f"unknown activation {name!r}; choose from {sorted(ACTIVATIONS)}") from None
+
+
+def make_actor_net(obs_dim: int, action_dim: int, hidden_sizes: Sequence[int] = (256, 256),
+                   activation: str = "relu", device="cpu") -> MLP:
+    """The actor's MLP: obs -> hidden -> 2 * action_dim (loc, pre-softplus scale)."""
+    return MLP(in_features=obs_dim, out_features=2 * action_dim, num_cells=list(hidden_sizes),
+               activation_class=_activation(activation), device=device)
+
+
+def make_actor(obs_dim: int, action_spec, hidden_sizes: Sequence[int] = (256, 256), activation: str = "relu",
+               device="cpu") -> ProbabilisticActor:
+    """ProbabilisticActor with a TanhNormal scaled to the action bounds of `action_spec` (unbatched Bounded)."""
+    action_spec = action_spec.to(device)
+    net = nn.Sequential(make_actor_net(obs_dim, action_spec.shape[-1], hidden_sizes, activation, device),
+                        NormalParamExtractor(scale_mapping=SCALE_MAPPING, scale_lb=SCALE_LB))
+    module = TensorDictModule(net, in_keys=[OBSERVATION_KEY], out_keys=["loc", "scale"])
+    return ProbabilisticActor(
+        module=module, spec=action_spec, in_keys=["loc", "scale"], distribution_class=TanhNormal,
+        distribution_kwargs={"low": action_spec.space.low, "high": action_spec.space.high, "tanh_loc": False},
+        default_interaction_type=InteractionType.RANDOM, return_log_prob=False)
+
+
+def make_qvalue(obs_dim: int, action_dim: int, hidden_sizes: Sequence[int] = (256, 256), activation: str = "relu",
+                device="cpu") -> ValueOperator:
+    """Q(observation, action) -> state_action_value; SACLoss makes `num_qvalue_nets` independent copies."""
+    net = MLP(in_features=obs_dim + action_dim, out_features=1, num_cells=list(hidden_sizes),
+              activation_class=_activation(activation), device=device)
+    return ValueOperator(module=net, in_keys=["action", OBSERVATION_KEY])
+
+
+def make_agent(env, hidden_sizes: Sequence[int] = (256, 256), activation: str = "relu", device="cpu"):
+    """(actor, qvalue) for a TorchRL env with a flat `observation` and a Bounded action spec."""
+    obs_dim = int(env.observation_spec[OBSERVATION_KEY].shape[-1])
+    action_spec = env.action_spec_unbatched if hasattr(env, "action_spec_unbatched") else env.action_spec
+    actor = make_actor(obs_dim, action_spec, hidden_sizes, activation, device)
+    qvalue = make_qvalue(obs_dim, action_spec.shape[-1], hidden_sizes, activation, device)
+    with torch.no_grad(), set_exploration_type(ExplorationType.RANDOM):  # a dry run checks keys and shapes
+        td = env.fake_tensordict().to(device)
+        actor(td)
+        qvalue(td)
+    return actor, qvalue
+
+
+def make_loss(actor, qvalue, *, gamma: float = 0.99, tau: float = 0.005, alpha_init: float = 1.0,
+              target_entropy="auto", num_qvalue_nets: int = 2, loss_function: str = "l2"):
+    """SACLoss (v2: Q nets only, target Q nets) with automatic alpha, and its SoftUpdate target updater.
+
+    `target_entropy="auto"` is -dim(action) (SB3's "auto" too). `loss_function="l2"` is SB3's MSE critic loss.
+    """
+    loss = SACLoss(actor_network=actor, qvalue_network=qvalue, num_qvalue_nets=num_qvalue_nets,
+                   loss_function=loss_function, alpha_init=alpha_init, fixed_alpha=False,
+                   target_entropy=target_entropy, delay_actor=False, delay_qvalue=True,
+                   action_spec=actor.spec)
+    loss.make_value_estimator(gamma=gamma)
+    return loss, SoftUpdate(loss, tau=tau)
+
+
+def make_optimizers(loss: SACLoss, lr: float = 3e-4, alpha_lr: Optional[float] = None):
+    """Adam for the actor, for the critics and for log(alpha) (SB3 uses the same lr for all three)."""
+    actor_params = list(loss.actor_network_params.flatten_keys().values())
+    critic_params = list(loss.qvalue_network_params.flatten_keys().values())
+    return {"actor": optim.Adam(actor_params, lr=lr),
+            "critic": optim.Adam(critic_params, lr=lr),
+            "alpha": optim.Adam([loss.log_alpha], lr=lr if alpha_lr is None else alpha_lr)}
+
+
+def make_replay_buffer(capacity: int = 100_000, batch_size: int = 256, scratch_dir: Optional[str] = None,
+                       existing: bool = False) -> TensorDictReplayBuffer:
+    """Uniform replay; memory-mapped under `scratch_dir` if given (so it need not fit in RAM twice).
+
+    No prefetch threads: sampling stays in the learner's thread, so the torch RNG state in a checkpoint determines
+    the samples after a resume. `existing=True` opens the files of an earlier run instead of failing on them.
+    """
+    if scratch_dir:
+        storage = LazyMemmapStorage(capacity, scratch_dir=scratch_dir, existsok=existing, auto_cleanup=False)
+    else:
+        storage = LazyTensorStorage(capacity)
+    return TensorDictReplayBuffer(storage=storage, batch_size=batch_size, pin_memory=False, prefetch=None)
+
+
+def make_collector(create_env_fn: Callable, policy, *, num_workers: int = 1, frames_per_batch: int = 10,
+                   init_random_frames: int = 100, total_frames: int = -1, seed: Optional[int] = None,
+                   device="cpu", backend: str = "local"):
+    """The one collector factory: `Collector` for one env in this process, `MultiSyncCollector` for N processes.
+
+    Args:
+      create_env_fn: a picklable zero-argument env factory (e.g. a `functools.partial` of `make_env`).
+      policy: the exploration policy (the actor); multi-process collectors keep their copies in sync through
+        `collector.update_policy_weights_()`.
+      num_workers: environment processes; > 1 gives a MultiSyncCollector whose batches have shape
+        (num_workers, frames_per_batch / num_workers).
+      frames_per_batch: environment steps per batch (all workers together); must be a multiple of num_workers.
+      init_random_frames: environment steps (all workers together) with uniformly random actions.
+      total_frames: -1 for an endless iterator (the training loop stops it).
+      backend: "local" (the only one so far); a distributed TorchRL collector can slot in here.
+    """
+    if backend != "local":
+        raise ValueError(f"collector backend {backend!r} is not implemented; use 'local'")
+    if num_workers < 1:
+        raise ValueError(f"num_workers={num_workers} must be >= 1")
+    if frames_per_batch < num_workers or frames_per_batch % num_workers:
+        raise ValueError(f"frames_per_batch={frames_per_batch} must be a positive multiple of "
+                         f"num_workers={num_workers}")
+    if num_workers == 1:
+        collector = Collector(create_env_fn(), policy, frames_per_batch=frames_per_batch, total_frames=total_frames,
+                              init_random_frames=init_random_frames or None, device=device, env_device="cpu",
+                              storing_device="cpu")
+    else:
+        # Each worker counts its own frames, so split the random frames between them.
+        per_worker_random = math.ceil(init_random_frames / num_workers) if init_random_frames else None
+        collector = MultiSyncCollector([create_env_fn] * num_workers, policy, frames_per_batch=frames_per_batch,
+                                       total_frames=total_frames, init_random_frames=per_worker_random,
+                                       device=device, env_device="cpu", storing_device="cpu", cat_results="stack")
+    if seed is not None:
+        collector.set_seed(seed)
+    return collector
+
+
+def env_factory(task_name: str, seed: Optional[int] = None, **kwargs) -> Callable:
+    """A picklable zero-argument factory of `laelaps_dmc.torchrl_env.make_env` for the collector workers."""
+    from laelaps_dmc.torchrl_env import make_env
+    return functools.partial(make_env, task_name, seed, **kwargs)

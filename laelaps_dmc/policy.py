@@ -1,0 +1,147 @@
+"""Trained policies as plain files: `policy.pt` holds the actor's MLP weights plus what is needed to rebuild it.
+
+    from laelaps_dmc import load_policy, suite
+    policy = load_policy("runs/trot_energy_sac/policy.pt")
+    env = suite.load("laelaps", policy.task_name)
+    timestep = env.reset()
+    action = policy(timestep.observation)   # float64 (12,), inside env.action_spec() bounds
+
+The file is a dict of tensors and plain data only (loaded with `torch.load(..., weights_only=True)`, so a shared
+policy file cannot run code on the machine that loads it):
+
+    format        "laelaps_dmc.policy"          version  1
+    task_name     str                            step     training step the weights are from
+    obs_dim       int (90)                       observation_keys  [str] (eq. 11 order; flatten_observation)
+    action_dim    int (12)                       action_low / action_high  [float] * 12
+    hidden_sizes  [int]                          activation  "relu" | "tanh" | "elu"
+    layers        [{"weight": Tensor, "bias": Tensor}, ...]   the Linear layers of the actor MLP, input first
+    config        dict of plain data (the training settings)
+
+The MLP outputs 2 * action_dim numbers (loc, pre-softplus scale, TorchRL's NormalParamExtractor); the policy is
+the deterministic mode of TorchRL's TanhNormal: action = mid + half_range * tanh(loc), clipped to the bounds.
+No TorchRL code is needed here.
+"""
+
+from __future__ import annotations
+
+import os
+from typing import Any, Mapping
+
+import numpy as np
+import torch
+from torch import nn
+
+from laelaps_dmc.observations import flatten_observation
+
+POLICY_FORMAT = "laelaps_dmc.policy"
+POLICY_VERSION = 1
+_ACTIVATIONS = {"relu": nn.ReLU, "tanh": nn.Tanh, "elu": nn.ELU}
+_REQUIRED = ("format", "version", "task_name", "obs_dim", "action_dim", "action_low", "action_high", "layers",
+             "activation")
+
+
+def build_mlp(layers, activation: str) -> nn.Sequential:
+    """nn.Sequential(Linear, act, ..., Linear) from a list of {"weight", "bias"} dicts."""
+    if activation not in _ACTIVATIONS:
+        raise ValueError(f"unknown activation {activation!r}; expected one of {sorted(_ACTIVATIONS)}")
+    modules = []
+    for i, layer in enumerate(layers):
+        weight, bias = layer["weight"], layer["bias"]
+        linear = nn.Linear(weight.shape[1], weight.shape[0])
+        with torch.no_grad():
+            linear.weight.copy_(weight)
+            linear.bias.copy_(bias)
+        modules.append(linear)
+        if i < len(layers) - 1:
+            modules.append(_ACTIVATIONS[activation]())
+    return nn.Sequential(*modules)
+
+
+def mlp_layers(mlp: nn.Module):
+    """The Linear layers of an MLP as a list of {"weight", "bias"} CPU tensors (the policy-file format)."""
+    return [{"weight": m.weight.detach().cpu().clone(), "bias": m.bias.detach().cpu().clone()}
+            for m in mlp.modules() if isinstance(m, nn.Linear)]
+
+
+class Policy:
+    """Deterministic policy: observation (dm_env dict or flat (obs_dim,) array) -> float64 action (action_dim,)."""
+
+    def __init__(self, data: Mapping[str, Any], device="cpu", path: str = "<memory>"):
+        self.path = path
+        self.task_name = str(data["task_name"])
+        self.obs_dim = int(data["obs_dim"])
+        self.action_dim = int(data["action_dim"])
+        self.observation_keys = tuple(data.get("observation_keys", ()))
+        self.action_low = np.asarray(data["action_low"], dtype=np.float64)
+        self.action_high = np.asarray(data["action_high"], dtype=np.float64)
+        self.step = int(data.get("step", -1))
+        self.config = dict(data.get("config", {}))
+        self.device = torch.device(device)
+        if self.action_low.shape != (self.action_dim,) or self.action_high.shape != (self.action_dim,):
+            raise ValueError(f"policy file {path}: action bounds do not have shape ({self.action_dim},)")
+        self.net = build_mlp(data["layers"], str(data["activation"])).to(self.device).eval()
+        first, last = data["layers"][0]["weight"], data["layers"][-1]["weight"]
+        if first.shape[1] != self.obs_dim or last.shape[0] != 2 * self.action_dim:
+            raise ValueError(f"policy file {path}: layer shapes {tuple(first.shape)} ... {tuple(last.shape)} do not "
+                             f"match obs_dim={self.obs_dim}, action_dim={self.action_dim}")
+        self._mid = (self.action_high + self.action_low) / 2
+        self._half = (self.action_high - self.action_low) / 2
+
+    def flat_observation(self, observation) -> np.ndarray:
+        if isinstance(observation, Mapping):
+            flat = flatten_observation(observation)
+        else:
+            flat = np.asarray(observation, dtype=np.float32).reshape(-1)
+        if flat.shape != (self.obs_dim,):
+            raise ValueError(f"observation has {flat.shape[0]} entries; this policy ({self.path}) expects "
+                             f"{self.obs_dim}")
+        return flat
+
+    @torch.no_grad()
+    def loc(self, observation) -> np.ndarray:
+        """The pre-tanh mean (loc) of the TanhNormal for one observation."""
+        x = torch.as_tensor(self.flat_observation(observation), dtype=torch.float32, device=self.device)
+        return self.net(x)[: self.action_dim].double().cpu().numpy()
+
+    def __call__(self, observation) -> np.ndarray:
+        action = self._mid + self._half * np.tanh(self.loc(observation))
+        return np.clip(action, self.action_low, self.action_high)
+
+    def __repr__(self):
+        return (f"Policy(task_name={self.task_name!r}, obs_dim={self.obs_dim}, action_dim={self.action_dim}, "
+                f"step={self.step}, path={self.path!r})")
+
+
+def policy_data(*, task_name, obs_dim, action_dim, observation_keys, action_low, action_high, actor_mlp,
+                hidden_sizes, activation, config, step) -> dict:
+    """The dict that `save_policy` writes (tensors and plain data only)."""
+    return {
+        "format": POLICY_FORMAT, "version": POLICY_VERSION, "task_name": str(task_name), "step": int(step),
+        "obs_dim": int(obs_dim), "action_dim": int(action_dim), "observation_keys": [str(k) for k in observation_keys],
+        "action_low": [float(v) for v in np.asarray(action_low).ravel()],
+        "action_high": [float(v) for v in np.asarray(action_high).ravel()],
+        "hidden_sizes": [int(h) for h in hidden_sizes], "activation": str(activation),
+        "layers": mlp_layers(actor_mlp), "config": config,
+    }
+
+
+def load_policy(path, device="cpu") -> Policy:
+    """Loads `policy.pt` (weights_only: tensors and plain data only). Raises FileNotFoundError / ValueError."""
+    path = os.fspath(path)
+    if not os.path.isfile(path):
+        raise FileNotFoundError(f"policy file {path} does not exist")
+    try:
+        data = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as e:  # truncated zip, not a torch file, or a pickle that is more than tensors and plain data
+        raise ValueError(f"policy file {path} is corrupt, truncated or not a laelaps_dmc policy: "
+                         f"{type(e).__name__}: {e}") from None
+    if not isinstance(data, dict) or data.get("format") != POLICY_FORMAT:
+        raise ValueError(f"{path} is not a laelaps_dmc policy file (format {POLICY_FORMAT!r}); a checkpoint.pt is "
+                         "not a policy file, use the policy.pt next to it")
+    missing = [k for k in _REQUIRED if k not in data]
+    if missing:
+        raise ValueError(f"policy file {path} lacks {missing}")
+    if int(data["version"]) > POLICY_VERSION:
+        raise ValueError(f"policy file {path} has version {data['version']}; this laelaps_dmc reads <= "
+                         f"{POLICY_VERSION}")
+    return Policy(data, device=device, path=path)

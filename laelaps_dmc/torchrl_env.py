@@ -1,0 +1,161 @@
+"""TorchRL environments for the Laelaps suite.
+
+TorchRL's `DMControlWrapper` only accepts `dm_control.rl.control.Environment` (its `_check_kwargs` is an isinstance
+check) and seeds `task._random`, which a composer task does not have (shared/research/dmc_torchrl_facts.md 5.1).
+`ComposerWrapper` overrides both and adds the task's per-step metrics (`env.task.metrics`) as a `"metrics"`
+sub-tensordict, so energies, distances and cost of transport reach the logs.
+
+`make_env` adds the transforms the agent needs:
+  * the IMU observables (each float64 (10, 3)) flattened time-major and concatenated in eq. (11) order into one
+    float32 `"observation"` (90,) -- the same vector as `laelaps_dmc.observations.flatten_observation`;
+  * `DoubleToFloat` (reward and action become float32), `InitTracker`, `StepCounter` and `RewardSum`
+    (`"episode_reward"`).
+
+Episode ends: a fall returns discount 0 -> `terminated`; the time limit and the goal return discount 1 ->
+`truncated` (SAC bootstraps through truncations).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Mapping, Optional
+
+import numpy as np
+import torch
+from dm_control import composer
+from torchrl.data import Composite, Unbounded
+from torchrl.envs import (CatTensors, Compose, DoubleToFloat, FlattenObservation, InitTracker, RewardSum,
+                          StepCounter, TransformedEnv)
+from torchrl.envs.libs.dm_control import DMControlWrapper
+
+from laelaps_dmc import observations as obs_lib
+from laelaps_dmc import suite
+
+#: Key of the metrics sub-tensordict (one float32 scalar per entry of `task.metrics`).
+METRICS_KEY = "metrics"
+#: Keys of the flat observation and of the episode return (RewardSum).
+OBSERVATION_KEY = "observation"
+EPISODE_REWARD_KEY = "episode_reward"
+
+
+def _inner_env(env):
+    """The composer Environment under an optional pixels.Wrapper."""
+    return env if isinstance(env, composer.Environment) else env._env  # pylint: disable=protected-access
+
+
+class ComposerWrapper(DMControlWrapper):
+    """`DMControlWrapper` for a `dm_control.composer.Environment`, with the task metrics as extra entries.
+
+    Args:
+      env: a composer Environment (e.g. from `laelaps_dmc.suite.load`), optionally under `pixels.Wrapper`.
+      metrics: whether to add `task.metrics` under `"metrics"` (needs a task with a `metrics` mapping).
+      **kwargs: `DMControlWrapper` arguments (`device`, `from_pixels`, `frame_skip`, ...).
+    """
+
+    def __init__(self, env=None, *, metrics: bool = True, **kwargs):
+        self._with_metrics = bool(metrics)
+        self._metric_keys = ()
+        super().__init__(env=env, **kwargs)
+
+    def _check_kwargs(self, kwargs: dict):
+        from dm_control.suite.wrappers import pixels
+        env = kwargs.get("env")
+        if env is None:
+            raise TypeError("ComposerWrapper needs an environment: ComposerWrapper(env=...)")
+        if not isinstance(env, (composer.Environment, pixels.Wrapper)):
+            raise TypeError(f"expected a dm_control.composer.Environment, got {type(env).__name__}")
+        if isinstance(env, pixels.Wrapper) and not isinstance(env._env, composer.Environment):  # pylint: disable=protected-access
+            raise TypeError("the pixels.Wrapper must wrap a dm_control.composer.Environment")
+
+    @property
+    def composer_env(self) -> composer.Environment:
+        return _inner_env(self._env)
+
+    @property
+    def metric_keys(self):
+        return self._metric_keys
+
+    def _make_specs(self, env) -> None:
+        super()._make_specs(env)
+        if not self._with_metrics:
+            return
+        task = self.composer_env.task
+        metrics = getattr(task, "metrics", None)
+        if metrics is None:
+            raise ValueError(f"task {type(task).__name__} has no `metrics`; build ComposerWrapper(metrics=False)")
+        if not metrics:  # before the first episode the mapping is empty: a reset fills it with the zero metrics
+            self.composer_env.reset()
+            metrics = task.metrics
+        self._metric_keys = tuple(metrics)
+        self.observation_spec[METRICS_KEY] = Composite(
+            {k: Unbounded(shape=(), dtype=torch.float32, device=self.device) for k in self._metric_keys},
+            shape=(), device=self.device)
+
+    def _set_seed(self, seed: Optional[int]) -> None:
+        if seed is None:
+            return None
+        # The np.random.RandomState that composer hands to every task / entity hook.
+        self.composer_env.random_state.seed(int(seed) % (2**32))
+        self.reset()
+
+    def read_obs(self, observations):
+        out = super().read_obs(dict(observations))
+        if self._with_metrics:
+            metrics = self.composer_env.task.metrics
+            out[METRICS_KEY] = {k: torch.tensor(float(metrics.get(k, math.nan)), dtype=torch.float32)
+                                for k in self._metric_keys}
+        return out
+
+
+def observation_keys(env) -> tuple:
+    """The dm_env observation keys that make up the flat observation (eq. 11 order) of a composer env."""
+    return tuple(obs_lib.observation_keys(_inner_env(env).observation_spec()))
+
+
+def transform_env(base_env: ComposerWrapper) -> TransformedEnv:
+    """Adds the flat float32 `observation` (eq. 11 order), DoubleToFloat, InitTracker, StepCounter, RewardSum."""
+    keys = observation_keys(base_env.composer_env)
+    spec = base_env.observation_spec
+    multi_dim = [k for k in keys if len(spec[k].shape) >= 2]
+    transforms = []
+    if multi_dim:
+        transforms.append(FlattenObservation(first_dim=-2, last_dim=-1, in_keys=multi_dim, allow_positive_dim=False))
+    transforms += [
+        CatTensors(in_keys=list(keys), out_key=OBSERVATION_KEY, del_keys=True, sort=False),
+        DoubleToFloat(),
+        InitTracker(),
+        StepCounter(),
+        RewardSum(),  # writes EPISODE_REWARD_KEY
+    ]
+    return TransformedEnv(base_env, Compose(*transforms))
+
+
+def make_env(task_name: str = "trot_energy", seed: Optional[int] = None, *,
+             task_kwargs: Optional[Mapping[str, Any]] = None,
+             environment_kwargs: Optional[Mapping[str, Any]] = None, device="cpu", metrics: bool = True,
+             **wrapper_kwargs) -> TransformedEnv:
+    """A TorchRL env for `laelaps_dmc.suite` task `task_name` (module level, so worker processes can pickle it).
+
+    Args:
+      task_name: one of `suite.TASKS_BY_DOMAIN["laelaps"]` (ValueError otherwise).
+      seed: seeds the composer env's RandomState (None: unseeded).
+      task_kwargs, environment_kwargs: passed to `suite.load` (e.g. `{"time_limit": 5.0}` for short episodes).
+      device: where the output tensordicts live (the physics stays on the CPU).
+      metrics: add `task.metrics` under `"metrics"`.
+      **wrapper_kwargs: more `ComposerWrapper` arguments (`from_pixels`, `render_kwargs`, ...).
+    """
+    task_kwargs = dict(task_kwargs or {})
+    if seed is not None:
+        task_kwargs.setdefault("random", int(seed) % (2**32))
+    env = suite.load(suite.DOMAIN, task_name, task_kwargs=task_kwargs, environment_kwargs=environment_kwargs)
+    base = ComposerWrapper(env=env, device=device, metrics=metrics, **wrapper_kwargs)
+    return transform_env(base)
+
+
+def flat_observation_dim(env: TransformedEnv) -> int:
+    return int(env.observation_spec[OBSERVATION_KEY].shape[-1])
+
+
+def numpy_observation(td) -> np.ndarray:
+    """The flat observation of a tensordict as numpy (for comparisons with `flatten_observation`)."""
+    return td[OBSERVATION_KEY].detach().cpu().numpy()
