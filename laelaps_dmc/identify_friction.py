@@ -655,8 +655,9 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         fit, torque = identify(samples, args.joint, base, velocity_band=args.velocity_band)
         print(f"{args.joint}: f1 = {fit.f1:.5g} N m s/rad (+-{fit.f1_stderr:.2g}), "
               f"f2 = {fit.f2:.5g} N m (+-{fit.f2_stderr:.2g}), R^2 = {fit.r2:.5f}, RMSE = {fit.rmse:.3g} N m, "
-              f"n = {fit.n_samples} ({fit.n_positive} +, {fit.n_negative} -, {fit.n_excluded} excluded within "
-              f"|qdot| <= {fit.velocity_band:g} rad/s); K_T = {unit.torque_constant:g} N m/A, n = {unit.ratio:.5g}")
+              f"{fit.n_samples} samples ({fit.n_positive} +, {fit.n_negative} -; {fit.n_excluded} excluded within "
+              f"|qdot| <= {fit.velocity_band:g} rad/s); K_T = {unit.torque_constant:g} N m/A, "
+              f"n = gearbox x belt = {unit.ratio:.5g}")
         if args.simulate:
             e1 = (fit.f1 - exp.model_f1) / exp.model_f1 if exp.model_f1 else float("nan")
             e2 = (fit.f2 - exp.model_f2) / exp.model_f2 if exp.model_f2 else float("nan")
