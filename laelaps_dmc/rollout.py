@@ -288,7 +288,8 @@ def render_episode(env, policy: Policy, seconds: Optional[float] = 2.0, fps: flo
                 _ensure_framebuffer(physics, width, height)
                 cam = engine.Camera(physics, height=height, width=width, camera_id=camera)
             overrides = {} if shadows else {"shadow": False}
-            frame = np.array(cam.render(render_flag_overrides=overrides), dtype=np.uint8, copy=True)  # the camera reuses its buffer
+            # Copy: the camera reuses its buffer.
+            frame = np.array(cam.render(render_flag_overrides=overrides), dtype=np.uint8, copy=True)
             elapsed = time.perf_counter() - t0
             if state["first"]:
                 state["first"] = False  # includes GL context creation
@@ -467,7 +468,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="python -m laelaps_dmc.rollout",
         description="Run one Laelaps II episode and render it offscreen (MUJOCO_GL=egl) to a video and/or a strip.")
-    parser.add_argument("--task", default="trot", help=f"task name; one of {', '.join(suite.TASKS_BY_DOMAIN['laelaps'])}")
+    tasks = ", ".join(suite.TASKS_BY_DOMAIN["laelaps"])
+    parser.add_argument("--task", default="trot", help=f"task name; one of {tasks}")
     parser.add_argument("--policy", default="nominal", help="nominal (constant trotting action), random (seeded), "
                         "or the path of a trained policy file")
     parser.add_argument("--seconds", type=float, default=4.0, help="simulated seconds (rounded up to 0.5 s steps)")
@@ -520,8 +522,9 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
 
     try:
         result = render_episode(env, policy, seconds=args.seconds, fps=args.fps, camera=camera, width=args.width,
-                                height=args.height, progress=not args.no_progress, shadows=not args.no_shadows, keep_frames=False,
-                                frame_indices=None if writer is not None else strip_at, on_frame=on_frame)
+                                height=args.height, progress=not args.no_progress, shadows=not args.no_shadows,
+                                keep_frames=False, frame_indices=None if writer is not None else strip_at,
+                                on_frame=on_frame)
     finally:
         if writer is not None and (writer.n_frames or writer.format == ".mp4"):
             writer.close()
