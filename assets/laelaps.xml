@@ -48,7 +48,7 @@ Sources of every number: BUILD_NOTES.md, "Model parameters". -->
       </default>
       <default class="toe">
         <geom type="sphere" size="0.017" contype="1" conaffinity="0" condim="3" friction="1.0 0.005 0.0001"
-              solref="0.005 1" group="3" rgba="0.1 0.1 0.1 1"/>
+              solref="0.005 1" group="2" rgba="0.9 0.35 0.1 1"/>
       </default>
       <default class="collision">
         <geom contype="1" conaffinity="0" condim="3" group="3"/>
@@ -62,7 +62,7 @@ Sources of every number: BUILD_NOTES.md, "Model parameters". -->
       <inertial pos="0 0 0" mass="33.8654" diaginertia="0.87 1.23 2.03"/>
       <geom name="trunk" class="collision" type="box" size="0.3 0.14 0.05" rgba="0.2 0.35 0.6 1" group="2"/>
       <site name="imu" pos="0 0 0" size="0.01"/>
-      <camera name="tracking" mode="trackcom" pos="0 -2.2 0.15" xyaxes="1 0 0 0 0.1 1"/>
+      <camera name="tracking" mode="trackcom" pos="0 -1.6 -0.04" xyaxes="1 0 0 0 0.12 1"/>
       <camera name="front" mode="trackcom" pos="2.2 0 0.15" xyaxes="0 1 0 -0.1 0 1"/>
       <camera name="egocentric" pos="0.31 0 0.04" xyaxes="0 -1 0 0 0 1"/>
 
