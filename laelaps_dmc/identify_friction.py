@@ -654,14 +654,14 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             samples = read_csv(args.data, abs_current=args.abs_current)
         fit, torque = identify(samples, args.joint, base, velocity_band=args.velocity_band)
         print(f"{args.joint}: f1 = {fit.f1:.5g} N m s/rad (+-{fit.f1_stderr:.2g}), "
-              f"f2 = {fit.f2:.5g} N m (+-{fit.f2_stderr:.2g}), R^2 = {fit.r2:.5f}, RMSE = {fit.rmse:.3g} N m, "
+              f"f2 = {fit.f2:.5g} N m (+-{fit.f2_stderr:.2g}), R^2 = {fit.r2:.6f}, RMSE = {fit.rmse:.3g} N m, "
               f"{fit.n_samples} samples ({fit.n_positive} +, {fit.n_negative} -; {fit.n_excluded} excluded within "
               f"|qdot| <= {fit.velocity_band:g} rad/s); K_T = {unit.torque_constant:g} N m/A, "
               f"n = gearbox x belt = {unit.ratio:.5g}")
         if args.simulate:
             e1 = (fit.f1 - exp.model_f1) / exp.model_f1 if exp.model_f1 else float("nan")
             e2 = (fit.f2 - exp.model_f2) / exp.model_f2 if exp.model_f2 else float("nan")
-            print(f"model: f1 = {exp.model_f1:.5g}, f2 = {exp.model_f2:.5g}; fit error f1 {e1:+.2%}, f2 {e2:+.2%}")
+            print(f"model: f1 = {exp.model_f1:.5g}, f2 = {exp.model_f2:.5g}; fit error f1 {e1:+.3%}, f2 {e2:+.3%}")
         if args.plot:
             plot_fit(args.plot, samples.velocity, torque, fit, args.joint,
                      title=f"{args.joint} friction model (eq. 2){' - simulated' if args.simulate else ''}")
