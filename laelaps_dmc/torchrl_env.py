@@ -8,8 +8,10 @@ sub-tensordict, so energies, distances and cost of transport reach the logs.
 `make_env` adds the transforms the agent needs:
   * the IMU observables (each float64 (10, 3)) flattened time-major and concatenated in eq. (11) order into one
     float32 `"observation"` (90,) -- the same vector as `laelaps_dmc.observations.flatten_observation`;
-  * `DoubleToFloat` (reward and action become float32), `InitTracker`, `StepCounter` and `RewardSum`
-    (`"episode_reward"`).
+  * `DoubleToFloat` (reward and action become float32);
+  * `ActionScaling`: the policy's `"action"` lives in [-1, 1]^12 and is mapped affinely onto the physical bounds
+    (x0, y0, a per leg, metres) before the composer env sees it (`physical_action` does the same in numpy);
+  * `InitTracker`, `StepCounter` and `RewardSum` (`"episode_reward"`).
 
 Episode ends: a fall returns discount 0 -> `terminated`; the time limit and the goal return discount 1 ->
 `truncated` (SAC bootstraps through truncations).
@@ -24,7 +26,7 @@ import numpy as np
 import torch
 from dm_control import composer
 from torchrl.data import Composite, Unbounded
-from torchrl.envs import (CatTensors, Compose, DoubleToFloat, FlattenObservation, InitTracker, RewardSum,
+from torchrl.envs import (ActionScaling, CatTensors, Compose, DoubleToFloat, FlattenObservation, InitTracker, RewardSum,
                           StepCounter, TransformedEnv)
 from torchrl.envs.libs.dm_control import DMControlWrapper
 
@@ -123,6 +125,11 @@ def transform_env(base_env: ComposerWrapper) -> TransformedEnv:
     transforms += [
         CatTensors(in_keys=list(keys), out_key=OBSERVATION_KEY, del_keys=True, sort=False),
         DoubleToFloat(),
+        # The agent acts in [-1, 1]^12; the physical bounds differ per entry (0.1-0.2 m wide). SB3 (the paper's
+        # library) also squashes to [-1, 1] and rescales, and its target entropy -dim(A) refers to that space:
+        # in metres, even a uniform policy has entropy sum(log(high - low)) = -23.8 < -12, and alpha would grow
+        # without bound.
+        ActionScaling(),
         InitTracker(),
         StepCounter(),
         RewardSum(),  # writes EPISODE_REWARD_KEY
@@ -150,6 +157,21 @@ def make_env(task_name: str = "trot_energy", seed: Optional[int] = None, *,
     env = suite.load(suite.DOMAIN, task_name, task_kwargs=task_kwargs, environment_kwargs=environment_kwargs)
     base = ComposerWrapper(env=env, device=device, metrics=metrics, **wrapper_kwargs)
     return transform_env(base)
+
+
+def physical_action_bounds(env):
+    """(low, high) float64 numpy arrays of the composer env's action spec (metres), under all transforms."""
+    inner = env
+    while hasattr(inner, "base_env"):
+        inner = inner.base_env
+    spec = _inner_env(inner._env if isinstance(inner, ComposerWrapper) else inner).action_spec()  # pylint: disable=protected-access
+    return np.asarray(spec.minimum, dtype=np.float64), np.asarray(spec.maximum, dtype=np.float64)
+
+
+def physical_action(normalized, low, high) -> np.ndarray:
+    """Maps an action in [-1, 1] onto [low, high] (the inverse of the env's ActionScaling)."""
+    low, high = np.asarray(low, np.float64), np.asarray(high, np.float64)
+    return (high + low) / 2 + (high - low) / 2 * np.asarray(normalized, np.float64)
 
 
 def flat_observation_dim(env: TransformedEnv) -> int:

@@ -531,8 +531,8 @@ def train(cfg: Dict[str, Any]) -> Dict[str, Any]:
     except (TypeError, ValueError) as e:
         raise TrainError(f"cannot build task {cfg['task']!r} with {env_kwargs}: {e}") from None
     obs_dim = torchrl_env.flat_observation_dim(eval_env)
-    action_spec = eval_env.action_spec_unbatched
-    action_dim = int(action_spec.shape[-1])
+    action_dim = int(eval_env.action_spec_unbatched.shape[-1])
+    action_low, action_high = torchrl_env.physical_action_bounds(eval_env)  # the agent acts in [-1, 1]
     if ckpt is not None:
         check_checkpoint(ckpt, ckpt_path, task=cfg["task"], obs_dim=obs_dim, action_dim=action_dim)
 
@@ -550,7 +550,8 @@ def train(cfg: Dict[str, Any]) -> Dict[str, Any]:
     config_out = {k: cfg[k] for k in RUN_KEYS}
     config_out.update({"logdir": os.path.abspath(logdir), "obs_dim": obs_dim, "action_dim": action_dim,
                        "observation_keys": list(torchrl_env.observation_keys(eval_env.base_env.composer_env)),
-                       "action_low": action_spec.space.low.tolist(), "action_high": action_spec.space.high.tolist(),
+                       "action_low": action_low.tolist(), "action_high": action_high.tolist(),
+                       "agent_action_space": "[-1, 1] (ActionScaling onto action_low..action_high)",
                        "algorithm": "SAC (torchrl SACLoss v2)", "num_qvalue_nets": 2, "loss_function": "l2",
                        "optimizer": "Adam", "replay": "TensorDictReplayBuffer(LazyMemmapStorage), uniform",
                        "versions": versions, "git": git,
@@ -597,8 +598,8 @@ def train(cfg: Dict[str, Any]) -> Dict[str, Any]:
     def make_policy_file():
         return policy_lib.policy_data(
             task_name=cfg["task"], obs_dim=obs_dim, action_dim=action_dim,
-            observation_keys=config_out["observation_keys"], action_low=action_spec.space.low.cpu().numpy(),
-            action_high=action_spec.space.high.cpu().numpy(), actor_mlp=actor.module[0].module[0],
+            observation_keys=config_out["observation_keys"], action_low=action_low,
+            action_high=action_high, actor_mlp=actor.module[0].module[0],
             hidden_sizes=cfg["hidden_sizes"], activation=cfg["activation"], step=counters["step"],
             config={k: v for k, v in config_out.items() if k != "resumes"})
 
