@@ -1,0 +1,184 @@
+"""`python -m laelaps_dmc.train`: a tiny CPU run, its outputs, kill + resume, and fast failures (issue 4).
+
+Runs are short: 10-step episodes (time_limit 5 s), learning from step 50, a 1000-row buffer. One agent step costs
+~60 ms of physics, so each run is ~10-25 s including the imports.
+"""
+
+import csv
+import importlib
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+import torch
+
+from laelaps_dmc import load_policy, suite, train
+from laelaps_dmc.observations import flatten_observation
+
+TINY = ["--task_kwargs", json.dumps({"time_limit": 5.0}), "--learning_starts", "50", "--buffer_size", "1000",
+        "--eval_episodes", "1", "--progress=false"]
+
+
+def _cmd(*args):
+    return [sys.executable, "-m", "laelaps_dmc.train", *args]
+
+
+def _run(*args, timeout=300):
+    env = dict(os.environ, MUJOCO_GL="egl", PYTHONWARNINGS="ignore::DeprecationWarning")
+    return subprocess.run(_cmd(*args), capture_output=True, text=True, timeout=timeout, env=env)
+
+
+def _rows(logdir):
+    with open(os.path.join(logdir, "metrics.csv"), newline="") as f:
+        return list(csv.DictReader(f))
+
+
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory):
+    logdir = str(tmp_path_factory.mktemp("tiny") / "run")
+    proc = _run("--total_steps", "120", "--logdir", logdir, "--eval_every", "60", "--checkpoint_every", "60", *TINY)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    return logdir, proc
+
+
+def test_tiny_run_writes_every_output(tiny_run):
+    logdir, proc = tiny_run
+    assert "done: 120 steps" in proc.stdout
+    for name in ("config.json", "metrics.csv", "checkpoint.pt", "policy.pt", "replay_buffer"):
+        assert os.path.exists(os.path.join(logdir, name)), name
+    assert not [f for f in os.listdir(logdir) if ".tmp" in f]  # atomic writes left no temporaries
+    config = json.load(open(os.path.join(logdir, "config.json")))
+    for key in ("task", "seed", "total_steps", "buffer_size", "batch_size", "lr", "gamma", "tau", "learning_starts",
+                "alpha_init", "target_entropy", "hidden_sizes", "num_workers", "obs_dim", "git", "versions"):
+        assert key in config, key
+    assert config["task"] == "trot_energy" and config["obs_dim"] == 90
+    assert all(config["versions"][k] for k in ("dm-control", "mujoco", "torch", "torchrl"))
+    assert config["git"]["commit"]
+    rows = _rows(logdir)
+    kinds = {r["kind"] for r in rows}
+    assert {"episode", "update", "eval"} <= kinds
+    episodes = [r for r in rows if r["kind"] == "episode"]
+    assert len(episodes) >= 12  # 10-step episodes, or shorter ones ending in a fall
+    for key in ("return", "length", "distance", "cost_of_transport", "energy_total", "success"):
+        assert episodes[0][key] != "", key
+    updates = [r for r in rows if r["kind"] == "update"]
+    assert int(updates[-1]["updates"]) == 120 - 50  # one gradient step per env step after learning_starts
+    assert int(updates[0]["step"]) > 50
+    for key in ("loss_actor", "loss_qvalue", "loss_alpha", "alpha", "entropy"):
+        assert np.isfinite(float(updates[-1][key])), key
+    try:
+        importlib.import_module("torch.utils.tensorboard")
+        has_tb = True
+    except ImportError:
+        has_tb = False
+    assert any(f.startswith("events.") for f in os.listdir(logdir)) == has_tb
+    ckpt = torch.load(os.path.join(logdir, "checkpoint.pt"), weights_only=True)
+    assert ckpt["counters"]["step"] == 120 and ckpt["replay"]["len"] == 120
+    assert {"torch", "numpy", "python"} <= set(ckpt["rng"])
+    assert {"actor", "critic", "alpha"} == set(ckpt["optimizers"])
+    assert any(k.startswith("target_qvalue_network_params") for k in ckpt["loss"])
+
+
+def test_policy_file_of_the_run_acts_inside_the_bounds(tiny_run):
+    logdir, _ = tiny_run
+    policy = load_policy(os.path.join(logdir, "policy.pt"))
+    assert policy.task_name == "trot_energy" and policy.config["task"] == "trot_energy"
+    env = suite.load("laelaps", policy.task_name, task_kwargs={"random": 0})
+    spec = env.action_spec()
+    timestep = env.reset()
+    for _ in range(3):
+        action = policy(timestep.observation)
+        assert action.shape == (12,) and action.dtype == np.float64
+        assert np.all(action >= spec.minimum) and np.all(action <= spec.maximum)
+        np.testing.assert_array_equal(action, policy(flatten_observation(timestep.observation)))
+        timestep = env.step(action)
+
+
+def test_bad_flags_fail_fast(tiny_run, tmp_path):
+    logdir, _ = tiny_run
+    t0 = time.time()
+    proc = _run("--task", "gallop", "--logdir", str(tmp_path / "a"))
+    assert proc.returncode != 0 and "trot_energy" in proc.stderr and "gallop" in proc.stderr
+    proc = _run("--total_steps", "0", "--logdir", str(tmp_path / "b"))
+    assert proc.returncode != 0 and "total_steps" in proc.stderr
+    proc = _run("--task", "trot", "--logdir", logdir, "--total_steps", "10")
+    assert proc.returncode == 2 and "holds a run of task 'trot_energy'" in proc.stderr, proc.stderr[-2000:]
+    proc = _run("--logdir", str(tmp_path / "c"), "--resume")
+    assert proc.returncode == 2 and "no checkpoint" in proc.stderr
+    proc = _run("--logdir", logdir, "--resume", "--task", "trot")
+    assert proc.returncode == 2 and "task='trot_energy'" in proc.stderr
+    assert not os.path.exists(tmp_path / "a") and not os.path.exists(tmp_path / "b")
+    assert time.time() - t0 < 120
+
+
+def test_truncated_or_mismatched_checkpoint_is_a_clear_error(tiny_run, tmp_path):
+    logdir, _ = tiny_run
+    copy = str(tmp_path / "copy")
+    shutil.copytree(logdir, copy)
+    ckpt = os.path.join(copy, "checkpoint.pt")
+    data = open(ckpt, "rb").read()
+    with open(ckpt, "wb") as f:
+        f.write(data[: len(data) // 3])
+    with pytest.raises(train.TrainError, match="corrupt or truncated"):
+        train.load_checkpoint(ckpt)
+    proc = _run("--logdir", copy, "--resume", "--total_steps", "200")
+    assert proc.returncode == 2 and "corrupt or truncated" in proc.stderr and ckpt in proc.stderr
+    good = train.load_checkpoint(os.path.join(logdir, "checkpoint.pt"))
+    with pytest.raises(train.TrainError, match="task 'trot_energy', not 'trot'"):
+        train.check_checkpoint(good, "ckpt", task="trot")
+    with pytest.raises(train.TrainError, match="observation size 90"):
+        train.check_checkpoint(good, "ckpt", task="trot_energy", obs_dim=91)
+
+
+def test_sigkill_after_a_checkpoint_then_resume(tmp_path):
+    logdir = str(tmp_path / "run")
+    # A 40-row buffer wraps before the kill, so the resume needs the checkpoint's undo log.
+    args = ["--logdir", logdir, "--checkpoint_every", "30", "--eval_every", "0", "--batch_size", "16",
+            *TINY[:4], "--buffer_size", "40", "--progress=false"]
+    env = dict(os.environ, MUJOCO_GL="egl", PYTHONWARNINGS="ignore::DeprecationWarning")
+    proc = subprocess.Popen(_cmd("--total_steps", "100000", *args), env=env, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE, text=True)
+    ckpt_path = os.path.join(logdir, "checkpoint.pt")
+    try:
+        deadline = time.time() + 180
+        while time.time() < deadline and proc.poll() is None:
+            if os.path.exists(ckpt_path) and torch.load(ckpt_path, weights_only=True)["counters"]["step"] >= 60:
+                break
+            time.sleep(0.5)
+        assert proc.poll() is None, proc.stderr.read()[-3000:]
+        time.sleep(1.0)  # let it write some rows after the checkpoint
+    finally:
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(30)
+    ckpt = torch.load(ckpt_path, weights_only=True)
+    step, rb_len = ckpt["counters"]["step"], ckpt["replay"]["len"]
+    assert step >= 60 and rb_len == min(step, 40)
+    resumed = _run("--total_steps", str(step + 20), "--resume", *args)
+    assert resumed.returncode == 0, resumed.stderr[-3000:]
+    assert f"resumed {logdir} at step {step} " in resumed.stdout and f"replay buffer {rb_len} rows" in resumed.stdout
+    rows = _rows(logdir)
+    resume_rows = [r for r in rows if r["kind"] == "resume"]
+    assert len(resume_rows) == 1
+    assert int(resume_rows[0]["step"]) == step and int(resume_rows[0]["buffer_size"]) == rb_len
+    before = rows[: rows.index(resume_rows[0])]
+    assert max(int(r["step"]) for r in before) <= step  # the killed run's rows after the checkpoint are dropped
+    final = torch.load(ckpt_path, weights_only=True)
+    assert final["counters"]["step"] == step + 20 and final["counters"]["resumes"] == 1
+    assert final["counters"]["updates"] == step + 20 - 50
+    assert json.load(open(os.path.join(logdir, "config.json")))["resumes"][0]["step"] == step
+
+
+def test_two_workers(tmp_path):
+    logdir = str(tmp_path / "run")
+    proc = _run("--total_steps", "60", "--num_workers", "2", "--logdir", logdir, "--eval_every", "0",
+                "--checkpoint_every", "1000", *TINY)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    ckpt = torch.load(os.path.join(logdir, "checkpoint.pt"), weights_only=True)
+    assert ckpt["counters"]["step"] == 60 and ckpt["replay"]["len"] == 60 and ckpt["counters"]["updates"] == 10
+    assert json.load(open(os.path.join(logdir, "config.json")))["num_workers"] == 2
