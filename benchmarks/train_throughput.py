@@ -7,7 +7,8 @@ For each worker count it measures
   * pure:  the collector alone (uniformly random actions, no learner), env steps/s;
   * loop:  `laelaps_dmc.train.train` itself (collection + one gradient step per env step + replay + logging), env
            steps/s after learning has started, read from its metrics.csv;
-and prints loop / pure (1.0 = the learner is free) and the learner's share of the loop's time, 1 - loop / pure.
+and prints loop / pure (1.0 = the learner is free), 1 - loop / pure, and the share of the loop's wall time spent in
+gradient steps (+ replay sampling + weight sync) measured inside the loop (metrics.csv `time_learn`).
 The issue's target is a learner share <= 25 % at one update per step. Not a test: the numbers depend on the machine
 and on what else runs on it.
 """
@@ -28,7 +29,12 @@ from laelaps_dmc import agent, train  # noqa: E402
 
 
 def pure_rate(task, workers, steps, frames_per_batch, task_kwargs):
-    collector = agent.make_collector(agent.env_factory(task, None, task_kwargs=task_kwargs), None,
+    """The collector with the same (untrained, stochastic) actor and no learner."""
+    from laelaps_dmc.torchrl_env import make_env
+    env = make_env(task, 0, task_kwargs=task_kwargs)
+    actor, _ = agent.make_agent(env)
+    env.close()
+    collector = agent.make_collector(agent.env_factory(task, None, task_kwargs=task_kwargs), actor,
                                      num_workers=workers, frames_per_batch=frames_per_batch, init_random_frames=0,
                                      seed=0)
     it = iter(collector)
@@ -54,8 +60,10 @@ def loop_rate(task, workers, steps, frames_per_batch, task_kwargs, learning_star
         with open(os.path.join(tmp, "run", "metrics.csv"), newline="") as f:
             rows = [r for r in csv.DictReader(f) if r["kind"] == "update"]
     first, last = rows[0], rows[-1]  # from the first update block on (the learner is running)
-    rate = (int(last["step"]) - int(first["step"])) / (float(last["wall_time"]) - float(first["wall_time"]))
-    return rate, int(last["updates"]) - int(first["updates"])
+    wall = float(last["wall_time"]) - float(first["wall_time"])
+    rate = (int(last["step"]) - int(first["step"])) / wall
+    share = (float(last["time_learn"]) - float(first["time_learn"])) / wall  # measured inside the loop
+    return rate, int(last["updates"]) - int(first["updates"]), share
 
 
 def main():
@@ -73,11 +81,12 @@ def main():
     results = []
     for workers in args.workers:
         pure = pure_rate(args.task, workers, args.steps, args.frames_per_batch, task_kwargs)
-        loop, updates = loop_rate(args.task, workers, args.steps, args.frames_per_batch, task_kwargs,
+        loop, updates, share = loop_rate(args.task, workers, args.steps, args.frames_per_batch, task_kwargs,
                                   args.learning_starts, args.torch_threads)
         results.append((workers, pure, loop, updates))
         print(f"num_workers={workers}: pure env {pure:6.2f} steps/s, training loop {loop:6.2f} steps/s "
-              f"({updates} updates), loop/pure {loop / pure:.3f}, learner share {1 - loop / pure:.1%}", flush=True)
+              f"({updates} updates), loop/pure {loop / pure:.3f} (1 - ratio {1 - loop / pure:.1%}); time in "
+              f"gradient steps {share:.1%} of the loop", flush=True)
     if len(results) > 1:
         base_pure, base_loop = results[0][1], results[0][2]
         for workers, pure, loop, _ in results[1:]:

@@ -93,7 +93,7 @@ RUN_KEYS = IDENTITY_KEYS + ("total_steps", "num_workers", "eval_every", "eval_ep
 CSV_COLUMNS = ("kind", "step", "updates", "episodes", "wall_time", "return", "length", "distance",
                "cost_of_transport", "energy_total", "energy_mechanical", "energy_electrical", "success", "fallen",
                "terminated", "loss_actor", "loss_qvalue", "loss_alpha", "alpha", "entropy", "steps_per_s",
-               "buffer_size", "episodes_in_eval")
+               "buffer_size", "episodes_in_eval", "time_collect", "time_learn", "learner_share")
 
 
 class TrainError(ValueError):
@@ -652,13 +652,21 @@ def train(cfg: Dict[str, Any]) -> Dict[str, Any]:
         pbar = tqdm(total=total_steps, initial=counters["step"], unit="step", dynamic_ncols=True, mininterval=2.0,
                     smoothing=0.05, desc=cfg["task"])
     t_start, step_start = time.time(), counters["step"]
+    # Seconds (this process) waiting for collector batches and in gradient steps + weight sync, for the logs.
+    timing = {"collect": 0.0, "learn": 0.0}
     next_ckpt = (counters["step"] // cfg["checkpoint_every"] + 1) * cfg["checkpoint_every"]
     every_eval = cfg["eval_every"]
     next_eval = (counters["step"] // every_eval + 1) * every_eval if every_eval else None
     utd = float(cfg["utd_ratio"])
     try:
         with _StopFlag() as stop:
-            for batch in collector:
+            batches = iter(collector)
+            while True:
+                t0 = time.perf_counter()
+                batch = next(batches, None)
+                timing["collect"] += time.perf_counter() - t0
+                if batch is None:
+                    break
                 batch = batch.reshape(-1)
                 n = batch.numel()
                 counters["step"] += n
@@ -672,16 +680,19 @@ def train(cfg: Dict[str, Any]) -> Dict[str, Any]:
                 # SB3 trains after every step once num_timesteps > learning_starts: utd gradient steps per step.
                 n_updates = int(round(max(0, counters["step"] - learning_starts) * utd)) - counters["updates"]
                 if n_updates > 0:
+                    t0 = time.perf_counter()
                     outs = [update(rb.sample()) for _ in range(n_updates)]
                     counters["updates"] += n_updates
                     collector.update_policy_weights_()
+                    timing["learn"] += time.perf_counter() - t0
                     mean = {k: float(torch.stack([o[k] for o in outs]).mean())
                             for k in ("loss_actor", "loss_qvalue", "loss_alpha", "alpha", "entropy")}
                     stats["last_losses"] = mean
                     elapsed = time.time() - t_start
                     log.log("update", counters["step"], updates=counters["updates"], episodes=counters["episodes"],
                             steps_per_s=(counters["step"] - step_start) / max(elapsed, 1e-9), buffer_size=len(rb),
-                            **mean)
+                            time_collect=timing["collect"], time_learn=timing["learn"],
+                            learner_share=timing["learn"] / max(elapsed, 1e-9), **mean)
                 if pbar is not None:
                     pbar.update(n)
                     ep = stats["last_episode"]
