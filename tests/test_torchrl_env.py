@@ -171,3 +171,13 @@ def test_replay_undo_log_restores_a_wrapped_buffer(tmp_path):
     fresh.extend(rows(200, 1))  # writes continue at the checkpoint's cursor
     assert fresh[4]["observation"][0].item() == 200
     assert os.path.isdir(scratch)
+
+
+def test_step_progress_is_appended_to_the_observation():
+    env = make_env("trot", seed=0, task_kwargs={"step_progress": True, **SHORT})
+    check_env_specs(env)
+    assert env.observation_spec["observation"].shape == (91,)
+    record = _record_timesteps(env)
+    td = env.rand_step(env.reset())
+    np.testing.assert_array_equal(td["next", "observation"].numpy(), flatten_observation(record[-1][1].observation))
+    env.close()
