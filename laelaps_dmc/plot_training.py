@@ -99,6 +99,8 @@ def plot(logdir: str, out: Optional[str] = None, window: int = 20, title: Option
             ax.set_yscale("log")
             n_nan = int((~finite).sum())
             ax.plot([], [], " ", label=f"{n_nan} episodes without forward motion (no CoT)")
+        for i, r in enumerate(rows.get("resume", [])):  # where a killed / extended run was resumed
+            ax.axvline(r["step"], color="gray", ls="--", lw=0.8, label="resumed" if i == 0 else None)
         ax.set_ylabel(label)
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7, loc="best")
