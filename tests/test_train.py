@@ -182,3 +182,12 @@ def test_two_workers(tmp_path):
     ckpt = torch.load(os.path.join(logdir, "checkpoint.pt"), weights_only=True)
     assert ckpt["counters"]["step"] == 60 and ckpt["replay"]["len"] == 60 and ckpt["counters"]["updates"] == 10
     assert json.load(open(os.path.join(logdir, "config.json")))["num_workers"] == 2
+
+
+def test_learning_curve_png(tiny_run, tmp_path):
+    from laelaps_dmc import plot_training
+    logdir, _ = tiny_run
+    out = plot_training.plot(logdir, str(tmp_path / "curve.png"))
+    assert os.path.getsize(out) > 10_000
+    summary = plot_training.summary(plot_training.read_metrics(logdir))
+    assert summary["steps"] == 120 and "last_eval" in summary
