@@ -268,7 +268,10 @@ class MetricsLog:
     def _truncate_after(self, step):
         """Drops rows logged after the checkpoint (they are repeated by the resumed run)."""
         with open(self.path, newline="") as f:
-            rows = list(csv.DictReader(f))
+            text = f.read()
+        if text and not text.endswith("\n"):  # a row cut short by the kill: drop it
+            text = text[: text.rfind("\n") + 1]
+        rows = list(csv.DictReader(text.splitlines()))
         keep = [r for r in rows if r.get("step") not in (None, "") and int(float(r["step"])) <= step]
 
         def write(f):

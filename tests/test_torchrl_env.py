@@ -66,7 +66,8 @@ def test_observation_and_metrics_match_the_dm_env_side():
 
 def test_time_limit_is_truncated_and_a_fall_is_terminated():
     env = make_env("trot", seed=0, task_kwargs={"time_limit": 1.0})  # 2 agent steps
-    rollout = env.rollout(10, break_when_any_done=True)
+    # The mid action (close to the nominal trot) cannot fall in 1 s; random actions sometimes do.
+    rollout = env.rollout(10, policy=lambda td: td.set("action", torch.zeros(12)), break_when_any_done=True)
     assert rollout.shape == (2,)
     assert rollout["next", "truncated"][-1].item() and not rollout["next", "terminated"][-1].item()
     assert rollout["next", "step_count"][-1].item() == 2

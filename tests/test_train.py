@@ -142,8 +142,9 @@ def test_sigkill_after_a_checkpoint_then_resume(tmp_path):
     args = ["--logdir", logdir, "--checkpoint_every", "30", "--eval_every", "0", "--batch_size", "16",
             *TINY[:4], "--buffer_size", "40", "--progress=false"]
     env = dict(os.environ, MUJOCO_GL="egl", PYTHONWARNINGS="ignore::DeprecationWarning")
+    stderr = open(tmp_path / "killed_run.stderr", "w+")  # a file, not a pipe nobody drains while we wait
     proc = subprocess.Popen(_cmd("--total_steps", "100000", *args), env=env, stdout=subprocess.DEVNULL,
-                            stderr=subprocess.PIPE, text=True)
+                            stderr=stderr, text=True)
     ckpt_path = os.path.join(logdir, "checkpoint.pt")
     try:
         deadline = time.time() + 180
@@ -151,11 +152,12 @@ def test_sigkill_after_a_checkpoint_then_resume(tmp_path):
             if os.path.exists(ckpt_path) and torch.load(ckpt_path, weights_only=True)["counters"]["step"] >= 60:
                 break
             time.sleep(0.5)
-        assert proc.poll() is None, proc.stderr.read()[-3000:]
+        assert proc.poll() is None, open(tmp_path / "killed_run.stderr").read()[-3000:]
         time.sleep(1.0)  # let it write some rows after the checkpoint
     finally:
         proc.send_signal(signal.SIGKILL)
         proc.wait(30)
+        stderr.close()
     ckpt = torch.load(ckpt_path, weights_only=True)
     step, rb_len = ckpt["counters"]["step"], ckpt["replay"]["len"]
     assert step >= 60 and rb_len == min(step, 40)
