@@ -9,7 +9,7 @@
   collector  Collector (one env, in process) or MultiSyncCollector (N env processes feeding one learner)
   optimisers Adam for actor, critics and log-alpha
 
-Hyper-parameter defaults and their sources: notes/training.md.
+Hyper-parameter defaults and their sources: BUILD_NOTES.md, "Training".
 """
 
 from __future__ import annotations

@@ -14,7 +14,7 @@ Outputs under --logdir:
   policy.pt       the actor alone, for `laelaps_dmc.load_policy`
   replay_buffer/  the memory-mapped replay storage
 
-Defaults, their sources and the checkpoint format: notes/training.md.
+Defaults, their sources and the checkpoint format: BUILD_NOTES.md, "Training".
 """
 
 from __future__ import annotations
@@ -62,7 +62,7 @@ flags.DEFINE_string("device", "cpu", "Torch device of the learner and the policy
                     "physics always runs on the CPU.")
 flags.DEFINE_integer("torch_threads", 0, "torch.set_num_threads for the learner process (0: torch's default).",
                      lower_bound=0)
-# --- SAC (paper section 3 and Stable Baselines 3 defaults; see notes/training.md) ---------------------------------
+# --- SAC (paper section 3 and Stable Baselines 3 defaults; see BUILD_NOTES.md, "Training") ---------------------------------
 flags.DEFINE_integer("buffer_size", 100_000, "Replay buffer capacity (paper).", lower_bound=1)
 flags.DEFINE_integer("batch_size", 256, "Minibatch size (paper).", lower_bound=1)
 flags.DEFINE_float("lr", 3e-4, "Adam learning rate of actor, critics and entropy coefficient (paper).",
