@@ -39,6 +39,11 @@ class _TrottingArena(composer.Arena):
         """The arena's named camera for rendering (the robot carries its own side and front trackers)."""
         return self._top_camera
 
+    @property
+    def surface_height(self) -> float:
+        """Height of the walking surface above the world origin [m]."""
+        return 0.0
+
     def belt_travel(self, physics) -> float:
         """Distance the ground surface has moved backward since the episode start [m] (0 on fixed ground)."""
         return 0.0

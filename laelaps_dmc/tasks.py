@@ -21,7 +21,7 @@ from dm_control.composer.observation import observable
 from dm_env import specs
 
 from laelaps_dmc import energy, kinematics
-from laelaps_dmc.arenas import Floor, Treadmill
+from laelaps_dmc.arenas import Floor
 from laelaps_dmc.planner import TrotPlanner
 from laelaps_dmc.robot import ACTUATOR_JOINT_TYPES, LEGS, Laelaps, quat_to_rpy
 
@@ -251,7 +251,7 @@ class Trot(composer.Task):
         planner_x, planner_y, _, _, _ = self._planner.toe_targets(0.0, *self.nominal_action.reshape(4, 3).T)
         q_hip, q_arm, _ = kinematics.inverse(planner_x, planner_y)
         self._robot.set_leg_pose(physics, q_hip, q_arm)
-        surface = self._arena.surface_height if isinstance(self._arena, Treadmill) else 0.0
+        surface = self._arena.surface_height
         height = surface - np.min(planner_y) + 0.002  # toes 2 mm above the ground
         yaw = random_state.uniform(-self._init_yaw_noise, self._init_yaw_noise) if self._init_yaw_noise else 0.0
         self._robot.set_pose(physics, position=[0.0, 0.0, height], quaternion=[np.cos(yaw / 2), 0, 0, np.sin(yaw / 2)])
@@ -369,7 +369,7 @@ class Trot(composer.Task):
 
         trunk_xpos = physics.bind(self._robot.trunk).xpos
         roll, pitch, _ = quat_to_rpy(physics.bind(self._robot.imu_sensors["orientation"]).sensordata)
-        surface = self._arena.surface_height if isinstance(self._arena, Treadmill) else 0.0
+        surface = self._arena.surface_height
         self._fallen = bool(trunk_xpos[2] - surface < self._fall_height or abs(roll) > self._fall_angle
                             or abs(pitch) > self._fall_angle)
         self._off_track = not self._arena.robot_on_track(physics, trunk_xpos[:2])
