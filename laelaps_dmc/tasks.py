@@ -35,6 +35,11 @@ ACTION_UPPER_PER_LEG = np.array([0.10, -0.45, 0.10])
 #: The constant trotting action of `nominal_action` (x0, y0, a) per leg [m].
 NOMINAL_LEG_ACTION = np.array([-0.04, -0.52, 0.06])
 ACTION_NAMES = tuple(f"{leg}/{p}" for leg in LEGS for p in ("x0", "y0", "a"))
+#: Keys of `Trot.metrics` (the same after a reset and after every agent step; consumers build specs from them).
+METRIC_KEYS = ("energy_mechanical", "energy_electrical", "energy_total", "episode_energy_total",
+               "episode_energy_mechanical", "episode_energy_electrical", "episode_distance", "cost_of_transport",
+               "reward_x", "reward_y", "reward_energy", "reward", "ik_clipped", "joint_accel_integral",
+               "lateral_position", "speed", "fallen", "success")
 
 #: PV gains (hip, knee) at 500 Hz: stiffness [N m / rad] and damping [N m s / rad]; see BUILD_NOTES.md.
 DEFAULT_KP = (2000.0, 2000.0)
@@ -267,12 +272,9 @@ class Trot(composer.Task):
         self._qdot_log[:] = 0.0
         self._metrics = types.MappingProxyType(self._zero_metrics())
 
-    def _zero_metrics(self):
-        keys = ("energy_mechanical", "energy_electrical", "energy_total", "episode_energy_total",
-                "episode_energy_mechanical", "episode_energy_electrical", "episode_distance", "cost_of_transport",
-                "reward_x", "reward_y", "reward_energy", "reward", "ik_clipped", "joint_accel_integral",
-                "lateral_position", "speed", "fallen", "success")
-        m = {k: 0.0 for k in keys}
+    @staticmethod
+    def _zero_metrics():
+        m = {k: 0.0 for k in METRIC_KEYS}
         m["cost_of_transport"] = float("nan")
         return m
 

@@ -70,6 +70,16 @@ def test_fast_path_gives_the_per_substep_trajectory():
         assert dict(fast.task.metrics) == pytest.approx(dict(slow.task.metrics), nan_ok=True)
 
 
+def test_metrics_have_the_same_keys_after_reset_and_after_a_step():
+    from laelaps_dmc.tasks import METRIC_KEYS
+    env = _env()
+    assert tuple(env.task.metrics) == METRIC_KEYS
+    env.step(env.task.nominal_action)
+    assert tuple(env.task.metrics) == METRIC_KEYS
+    with pytest.raises(TypeError):
+        env.task.metrics["reward"] = 1.0  # read-only
+
+
 def test_energy_and_reward_terms_follow_their_equations():
     env = _env(task_kwargs={"init_yaw_noise": 0.0})
     task = env.task
