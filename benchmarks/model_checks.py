@@ -31,7 +31,6 @@ def trot(seconds=10.0, loop_solref=None, option=None, **task_kwargs):
     env = _env(loop_solref, option, **task_kwargs)
     env.reset()
     robot = env.task.robot
-    physics = env.physics
     task = env.task
     gaps, errors, swing_flags = [], [], []
 
