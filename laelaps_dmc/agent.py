@@ -30,9 +30,9 @@ from torchrl.modules.distributions import TanhNormal
 from torchrl.objectives import SoftUpdate
 from torchrl.objectives.sac import SACLoss
 
+from laelaps_dmc.policy import ACTIVATIONS
 from laelaps_dmc.torchrl_env import OBSERVATION_KEY
 
-ACTIVATIONS = {"relu": nn.ReLU, "tanh": nn.Tanh, "elu": nn.ELU}
 #: NormalParamExtractor settings of the actor (TorchRL sota SAC defaults); policy.py only needs the loc half.
 SCALE_MAPPING = "biased_softplus_1.0"
 SCALE_LB = 1e-4

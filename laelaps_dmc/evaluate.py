@@ -24,7 +24,8 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 from laelaps_dmc import suite  # noqa: E402
 from laelaps_dmc.robot import LEGS, quat_to_rpy  # noqa: E402
-from laelaps_dmc.rollout import make_policy, rollout  # noqa: E402
+from laelaps_dmc.policy import make_policy  # noqa: E402
+from laelaps_dmc.rollout import rollout  # noqa: E402
 
 
 def _free_joint_qposadr(physics) -> int:

@@ -25,7 +25,7 @@ No TorchRL code is needed here.
 from __future__ import annotations
 
 import os
-from typing import Any, Mapping
+from typing import Any, Callable, Mapping, Optional
 
 import numpy as np
 import torch
@@ -35,15 +35,16 @@ from laelaps_dmc.observations import flatten_observation
 
 POLICY_FORMAT = "laelaps_dmc.policy"
 POLICY_VERSION = 1
-_ACTIVATIONS = {"relu": nn.ReLU, "tanh": nn.Tanh, "elu": nn.ELU}
+#: Hidden activations by name: the one table, used by the training factories and by `build_mlp`.
+ACTIVATIONS = {"relu": nn.ReLU, "tanh": nn.Tanh, "elu": nn.ELU}
 _REQUIRED = ("format", "version", "task_name", "obs_dim", "action_dim", "action_low", "action_high", "layers",
              "activation")
 
 
 def build_mlp(layers, activation: str) -> nn.Sequential:
     """nn.Sequential(Linear, act, ..., Linear) from a list of {"weight", "bias"} dicts."""
-    if activation not in _ACTIVATIONS:
-        raise ValueError(f"unknown activation {activation!r}; expected one of {sorted(_ACTIVATIONS)}")
+    if activation not in ACTIVATIONS:
+        raise ValueError(f"unknown activation {activation!r}; expected one of {sorted(ACTIVATIONS)}")
     modules = []
     for i, layer in enumerate(layers):
         weight, bias = layer["weight"], layer["bias"]
@@ -53,7 +54,7 @@ def build_mlp(layers, activation: str) -> nn.Sequential:
             linear.bias.copy_(bias)
         modules.append(linear)
         if i < len(layers) - 1:
-            modules.append(_ACTIVATIONS[activation]())
+            modules.append(ACTIVATIONS[activation]())
     return nn.Sequential(*modules)
 
 
@@ -128,6 +129,9 @@ def policy_data(*, task_name, obs_dim, action_dim, observation_keys, action_low,
 def load_policy(path, device="cpu") -> Policy:
     """Loads `policy.pt` (weights_only: tensors and plain data only). Raises FileNotFoundError / ValueError."""
     path = os.fspath(path)
+    if os.path.isdir(path):
+        hint = " (it holds a policy.pt: give that file)" if os.path.isfile(os.path.join(path, "policy.pt")) else ""
+        raise FileNotFoundError(f"policy path {path} is a directory, not a policy file{hint}")
     if not os.path.isfile(path):
         raise FileNotFoundError(f"policy file {path} does not exist")
     try:
@@ -145,3 +149,38 @@ def load_policy(path, device="cpu") -> Policy:
         raise ValueError(f"policy file {path} has version {data['version']}; this laelaps_dmc reads <= "
                          f"{POLICY_VERSION}")
     return Policy(data, device=device, path=path)
+
+
+# ------------------------------------------------------------------------------------------- policies by name
+
+#: A policy as the tools use it: dm_env observation dict -> action (12,) in metres.
+PolicyFn = Callable[[Mapping[str, np.ndarray]], np.ndarray]
+NAMED_POLICIES = ("nominal", "random")
+
+
+def nominal_policy(env) -> PolicyFn:
+    """The task's constant trotting action (`env.task.nominal_action`)."""
+    action = np.array(env.task.nominal_action, dtype=float)
+    return lambda observation: action
+
+
+def random_policy(env, seed: Optional[int] = None) -> PolicyFn:
+    """Uniform random actions within `env.action_spec()`, from its own seeded generator."""
+    spec = env.action_spec()
+    rng = np.random.default_rng(seed)
+    low, high = np.asarray(spec.minimum, dtype=float), np.asarray(spec.maximum, dtype=float)
+    return lambda observation: rng.uniform(low, high)
+
+
+def make_policy(spec, env, seed: Optional[int] = None) -> PolicyFn:
+    """A policy from `spec`: "nominal", "random" (seeded by `seed`), the path of a policy.pt, or a callable.
+
+    Raises FileNotFoundError / ValueError naming the bad spec.
+    """
+    if callable(spec):
+        return spec
+    if spec == "nominal":
+        return nominal_policy(env)
+    if spec == "random":
+        return random_policy(env, seed)
+    return load_policy(spec)

@@ -12,7 +12,8 @@ the qpos).
 Library use (notebooks, evaluation tools):
 
     from laelaps_dmc import suite
-    from laelaps_dmc.rollout import render_episode, make_policy
+    from laelaps_dmc.policy import make_policy
+    from laelaps_dmc.rollout import render_episode
     env = suite.load("laelaps", "trot", task_kwargs={"random": 0})
     result = render_episode(env, make_policy("nominal", env), seconds=2, fps=30)
     result.frames        # (60, 240, 320, 3) uint8
@@ -117,67 +118,6 @@ def resolve_camera(physics, camera) -> str:
         if len(short) == 1:
             return short[0]
     raise ValueError(f"unknown camera {camera!r}; valid cameras: {', '.join(names)}")
-
-
-# ---------------------------------------------------------------------------------------------------- policies
-
-
-def nominal_policy(env) -> Policy:
-    """The task's constant trotting action."""
-    action = np.array(env.task.nominal_action, dtype=float)
-    return lambda observation: action
-
-
-def random_policy(env, seed: Optional[int] = None) -> Policy:
-    """Uniform random actions within `env.action_spec()`, from its own seeded generator."""
-    spec = env.action_spec()
-    rng = np.random.default_rng(seed)
-    low, high = np.asarray(spec.minimum, dtype=float), np.asarray(spec.maximum, dtype=float)
-    return lambda observation: rng.uniform(low, high)
-
-
-def load_trained_policy(path) -> Policy:
-    """`laelaps_dmc.load_policy(path)` with errors that name the problem.
-
-    Raises:
-      FileNotFoundError: `path` does not exist (or is not a file).
-      ValueError: the file is not a loadable policy (corrupt, wrong format), naming the file.
-      RuntimeError: trained policies cannot be loaded yet (`laelaps_dmc.policy` is missing).
-    """
-    path = os.fspath(path)
-    if not os.path.exists(path):
-        raise FileNotFoundError(f"policy file not found: {path!r} (give --policy nominal, random, or the path of "
-                                "a trained policy.pt)")
-    if not os.path.isfile(path):
-        raise FileNotFoundError(f"policy path {path!r} is not a file (expected a trained policy.pt)")
-    try:
-        from laelaps_dmc.policy import load_policy  # noqa: F401  (written with the training issue)
-    except ImportError as e:
-        if getattr(e, "name", None) not in ("laelaps_dmc.policy", None) and "laelaps_dmc.policy" not in str(e):
-            raise  # a dependency of laelaps_dmc.policy is missing: show that error
-        raise RuntimeError(f"cannot load the trained policy {path!r}: laelaps_dmc.policy (load_policy, from the "
-                           "training issue) is not available in this installation; use --policy nominal or "
-                           "random") from None
-    import laelaps_dmc
-    try:
-        return laelaps_dmc.load_policy(path)
-    except FileNotFoundError:
-        raise
-    except Exception as e:  # corrupt or wrong-format file: unpickling, zip, key errors all mean the same here
-        if isinstance(e, ValueError) and path in str(e):
-            raise
-        raise ValueError(f"policy file {path!r} is not a valid trained policy ({type(e).__name__}: {e})") from e
-
-
-def make_policy(spec, env, seed: Optional[int] = None) -> Policy:
-    """A policy from `spec`: "nominal", "random" (seeded by `seed`), a path to a trained policy, or a callable."""
-    if callable(spec):
-        return spec
-    if spec == "nominal":
-        return nominal_policy(env)
-    if spec == "random":
-        return random_policy(env, seed)
-    return load_trained_policy(spec)
 
 
 # --------------------------------------------------------------------------------------------------- rendering
@@ -505,6 +445,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             raise ValueError("--seconds, --fps, --width, --height and --strip-count must be positive")
         env = suite.load("laelaps", args.task, task_kwargs={"random": args.seed})
         camera = resolve_camera(env.physics, args.camera)
+        from laelaps_dmc.policy import make_policy
         policy = make_policy(args.policy, env, seed=args.seed)
     except (ValueError, FileNotFoundError, RuntimeError) as e:
         parser.error(str(e))  # exits with status 2

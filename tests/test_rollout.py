@@ -4,8 +4,6 @@ Small sizes (64x48, 1 s at 10-30 fps, some without shadows) because the CI rende
 """
 
 import os
-import sys
-import types
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
@@ -14,6 +12,7 @@ import imageio_ffmpeg  # noqa: E402
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
+from laelaps_dmc import policy as policy_lib  # noqa: E402
 from laelaps_dmc import rollout, suite  # noqa: E402
 
 W, H = 64, 48
@@ -27,7 +26,7 @@ def _env(seed=0, task="trot", **environment_kwargs):
 def nominal_1s():
     """A rendered 1 s nominal rollout at 30 fps (kept frames), shared by several tests."""
     env = _env(seed=3)
-    return rollout.render_episode(env, rollout.nominal_policy(env), seconds=1.0, fps=30, width=W, height=H)
+    return rollout.render_episode(env, policy_lib.nominal_policy(env), seconds=1.0, fps=30, width=W, height=H)
 
 
 def test_frames_at_video_rate_between_agent_steps(nominal_1s):
@@ -80,9 +79,9 @@ def test_strip_only_renders_just_the_strip_frames(tmp_path):
 @pytest.mark.parametrize("policy", ["nominal", "random"])
 def test_rendering_does_not_change_the_trajectory(policy):
     env_a, env_b = _env(seed=7), _env(seed=7)
-    rendered = rollout.render_episode(env_a, rollout.make_policy(policy, env_a, seed=5), seconds=1.0, fps=20,
+    rendered = rollout.render_episode(env_a, policy_lib.make_policy(policy, env_a, seed=5), seconds=1.0, fps=20,
                                       width=W, height=H, shadows=False)
-    plain = rollout.rollout(env_b, rollout.make_policy(policy, env_b, seed=5), seconds=1.0)
+    plain = rollout.rollout(env_b, policy_lib.make_policy(policy, env_b, seed=5), seconds=1.0)
     assert rendered.frames.shape[0] == 20 and plain.frames is None
     np.testing.assert_array_equal(rendered.actions, plain.actions)
     np.testing.assert_array_equal(rendered.qpos, plain.qpos)  # bit for bit
@@ -92,9 +91,9 @@ def test_rendering_does_not_change_the_trajectory(policy):
 
 def test_rendering_on_the_per_substep_path_matches_too():
     env_a, env_b = _env(seed=2, fast_path=False), _env(seed=2)
-    rendered = rollout.render_episode(env_a, rollout.nominal_policy(env_a), seconds=0.5, fps=10, width=W,
+    rendered = rollout.render_episode(env_a, policy_lib.nominal_policy(env_a), seconds=0.5, fps=10, width=W,
                                       height=H, shadows=False)
-    plain = rollout.rollout(env_b, rollout.nominal_policy(env_b), seconds=0.5)
+    plain = rollout.rollout(env_b, policy_lib.nominal_policy(env_b), seconds=0.5)
     assert rendered.frames.shape[0] == 5
     np.testing.assert_array_equal(rendered.qpos, plain.qpos)
 
@@ -106,7 +105,7 @@ def test_camera_names_and_unknown_camera():
     assert rollout.resolve_camera(env.physics, "front") == "laelaps/front"
     assert rollout.resolve_camera(env.physics, "laelaps/tracking") == rollout.DEFAULT_CAMERA
     with pytest.raises(ValueError, match=r"unknown camera 'side_cam'; valid cameras: ") as error:
-        rollout.render_episode(env, rollout.nominal_policy(env), seconds=0.5, camera="side_cam")
+        rollout.render_episode(env, policy_lib.nominal_policy(env), seconds=0.5, camera="side_cam")
     assert all(name in str(error.value) for name in names)
 
 
@@ -121,11 +120,11 @@ def test_cli_unknown_camera_lists_valid_names(capsys):
 
 def test_missing_policy_file(tmp_path, capsys):
     missing = tmp_path / "no_such_policy.pt"
-    with pytest.raises(FileNotFoundError, match="policy file not found.*no_such_policy.pt"):
-        rollout.make_policy(str(missing), _env())
+    with pytest.raises(FileNotFoundError, match="no_such_policy.pt.*does not exist"):
+        policy_lib.make_policy(str(missing), _env())
     with pytest.raises(SystemExit):
         rollout.main(["--policy", str(missing), "--output", str(tmp_path / "x.mp4")])
-    assert "policy file not found" in capsys.readouterr().err
+    assert "does not exist" in capsys.readouterr().err
     assert not (tmp_path / "x.mp4").exists()
 
 
@@ -135,55 +134,32 @@ def _corrupt(tmp_path):
     return str(path)
 
 
-def test_corrupt_policy_file_with_the_real_loader(tmp_path):
-    try:
-        import laelaps_dmc.policy  # noqa: F401
-    except ImportError:
-        pytest.skip("laelaps_dmc.policy (training issue) not available yet")
+def test_corrupt_policy_file_error_names_the_file(tmp_path):
     with pytest.raises(ValueError, match="corrupt_policy.pt"):
-        rollout.make_policy(_corrupt(tmp_path), _env())
+        policy_lib.make_policy(_corrupt(tmp_path), _env())
 
 
-def test_corrupt_policy_file_error_names_the_file(tmp_path, monkeypatch):
-    # Stand-in with load_policy's contract (ValueError, or whatever an unpickler raises, on a corrupt file).
-    fake = types.ModuleType("laelaps_dmc.policy")
-
-    def load_policy(path, device="cpu"):
-        raise EOFError("Ran out of input")
-
-    fake.load_policy = load_policy
-    monkeypatch.setitem(sys.modules, "laelaps_dmc.policy", fake)
-    path = _corrupt(tmp_path)
-    with pytest.raises(ValueError, match=r"corrupt_policy.pt.*not a valid trained policy.*Ran out of input"):
-        rollout.make_policy(path, _env())
+def test_policy_directory_is_refused_with_a_hint(tmp_path):
+    with pytest.raises(FileNotFoundError, match="is a directory"):
+        policy_lib.make_policy(str(tmp_path), _env())
 
 
-def test_trained_policy_is_used(tmp_path, monkeypatch):
-    fake = types.ModuleType("laelaps_dmc.policy")
-    calls = []
-
-    def load_policy(path, device="cpu"):
-        def policy(observation):
-            calls.append(sorted(observation))
-            return np.full(12, 0.0) + np.tile([0.0, -0.52, 0.05], 4)
-        return policy
-
-    fake.load_policy = load_policy
-    monkeypatch.setitem(sys.modules, "laelaps_dmc.policy", fake)
-    path = tmp_path / "policy.pt"
-    path.write_bytes(b"weights")
+def test_trained_policy_is_used(tmp_path):
+    """A policy.pt whose last layer outputs a fixed loc drives the rollout with that action."""
+    import torch
     env = _env()
-    result = rollout.rollout(env, rollout.make_policy(str(path), env), seconds=1.0)
-    assert len(calls) == 2 and "laelaps/imu_rpy" in calls[0]
-    np.testing.assert_allclose(result.actions[0][2::3], 0.05)
-
-
-def test_loader_missing_gives_a_clear_error(tmp_path, monkeypatch):
-    monkeypatch.setitem(sys.modules, "laelaps_dmc.policy", None)  # import raises ImportError
+    spec = env.action_spec()
+    mlp = torch.nn.Sequential(torch.nn.Linear(90, 8), torch.nn.ReLU(), torch.nn.Linear(8, 24))
+    with torch.no_grad():
+        mlp[2].weight.zero_()
+        mlp[2].bias.zero_()  # loc = 0: the middle of the bounds
+    data = policy_lib.policy_data(task_name="trot", obs_dim=90, action_dim=12, observation_keys=[],
+                                  action_low=spec.minimum, action_high=spec.maximum, actor_mlp=mlp,
+                                  hidden_sizes=[8], activation="relu", config={}, step=0)
     path = tmp_path / "policy.pt"
-    path.write_bytes(b"weights")
-    with pytest.raises(RuntimeError, match="laelaps_dmc.policy.*not available.*nominal"):
-        rollout.make_policy(str(path), _env())
+    torch.save(data, path)
+    result = rollout.rollout(env, policy_lib.make_policy(str(path), env), seconds=1.0)
+    np.testing.assert_allclose(result.actions, np.tile((spec.minimum + spec.maximum) / 2, (2, 1)))
 
 
 def test_bad_output_names(tmp_path):
