@@ -1,0 +1,377 @@
+"""Tune a constant gait: CMA-ES over constant actions, minimising the mean Cost of Transport over seeded episodes.
+
+    python -m laelaps_dmc.tune_gait --task trot_energy --output agents/tuned_gait/gait.json
+
+A constant action (eq. 10: the ellipse centre (x0, y0) and horizontal radius a of every leg, held for the whole
+episode) is the simplest controller the planner of eqs. (3)-(5) can run, and the bar any learner must beat. The
+search space is `--space`:
+
+  * `same`     - one (x0, y0, a) on all four legs (3 numbers);
+  * `diagonal` - one (x0, y0, a) per diagonal pair, RF+LH and RH+LF (6 numbers);
+  * `leg`      - one (x0, y0, a) per leg (12 numbers).
+
+Each candidate runs `--episodes` episodes with the seeds `--episode_seed`, `--episode_seed` + 1, ... (the seed sets
+the small initial yaw). The cost of a candidate is the mean over its episodes of
+
+  * CoT = E_tot / (m g dx) (paper section 3.1) if the episode reached the goal;
+  * `--failure_cost` x (2 - min(dx, goal) / goal) otherwise (a fall, leaving the track or the time limit): always
+    above `--failure_cost`, and lower the further the robot got, so CMA-ES still sees a slope among failures.
+
+The optimiser is CMA-ES from the `cma` package in coordinates scaled to [0, 1] per action bound (so one `--sigma0`
+suits all parameters), seeded by `--seed`: the same flags give the same search.
+
+Resumable: every evaluated candidate is appended to `--evaluations` (JSON lines, one per candidate, with its
+per-episode results), and `--output` is rewritten atomically after every generation with the best gait so far.
+Rerunning the same command replays the search from that file (CMA-ES's samples are deterministic for a seed) and
+simulates only the candidates it has not seen, so a killed search continues where it stopped.
+"""
+
+from __future__ import annotations
+
+import json
+import multiprocessing
+import os
+import sys
+import time
+from typing import Dict, List, Optional, Sequence
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import numpy as np  # noqa: E402
+from absl import flags  # noqa: E402
+
+from laelaps_dmc import cli, suite  # noqa: E402
+from laelaps_dmc.robot import LEGS  # noqa: E402
+from laelaps_dmc.tasks import ACTION_LOWER_PER_LEG, ACTION_UPPER_PER_LEG  # noqa: E402
+
+#: Legs (indices into LEGS = RF, RH, LF, LH) that share one (x0, y0, a) in each search space.
+SPACES = {
+    "same": ((0, 1, 2, 3),),
+    "diagonal": ((0, 3), (1, 2)),  # RF+LH (phase 0), RH+LF (phase T_step / 2)
+    "leg": ((0,), (1,), (2,), (3,)),
+}
+PARAMS = ("x0", "y0", "a")
+
+def define_flags(fv: flags.FlagValues = flags.FLAGS) -> None:
+    """Defines the tool's flags on `fv` (the global FLAGS when run as a module; a fresh FlagValues in tests)."""
+    flags.DEFINE_string("task", "trot_energy", "task name (laelaps_dmc.suite)", flag_values=fv)
+    flags.DEFINE_string("output", "agents/tuned_gait/gait.json", "the tuned gait JSON (rewritten after every "
+                        "generation with the best so far)", flag_values=fv)
+    flags.DEFINE_string("evaluations", None, "JSON-lines log of every evaluated candidate; rerunning resumes from it "
+                        "(default: <output without .json>_evaluations.jsonl)", flag_values=fv)
+    flags.DEFINE_enum("space", "same", list(SPACES), "which legs share one (x0, y0, a)", flag_values=fv)
+    flags.DEFINE_integer("episodes", 5, "seeded episodes per candidate", flag_values=fv)
+    flags.DEFINE_integer("episode_seed", 0, "seed of the first episode (episodes use episode_seed, +1, ...)", flag_values=fv)
+    flags.DEFINE_integer("popsize", 8, "CMA-ES population size (candidates per generation)", flag_values=fv)
+    flags.DEFINE_integer("generations", 20, "CMA-ES generations (stops earlier if CMA-ES converges)", flag_values=fv)
+    flags.DEFINE_float("sigma0", 0.2, "initial CMA-ES step size, in units of each parameter's bound range", flag_values=fv)
+    flags.DEFINE_list("start", ["-0.04", "-0.52", "0.06"], "initial mean (x0, y0, a) [m], used for every leg group", flag_values=fv)
+    flags.DEFINE_float("failure_cost", 5.0, "cost of an episode that misses the goal is failure_cost * "
+                       "(2 - progress), progress = min(dx, goal) / goal in [0, 1]", flag_values=fv)
+    flags.DEFINE_integer("seed", 0, "CMA-ES seed", flag_values=fv)
+    flags.DEFINE_integer("num_workers", 1, "processes that run episodes in parallel (results do not depend on it)", flag_values=fv)
+    flags.DEFINE_integer("runners_up", 5, "how many runners-up to print and store", flag_values=fv)
+    flags.DEFINE_boolean("progress", True, "show a tqdm progress bar over episodes", flag_values=fv)
+
+
+# ------------------------------------------------------------------------------------------ search parametrisation
+
+
+def expand(params: np.ndarray, space: str) -> np.ndarray:
+    """The 12-number action (x0, y0, a per leg in RF, RH, LF, LH order) [m] from a search vector of `space`."""
+    groups = SPACES[space]
+    params = np.asarray(params, float).reshape(len(groups), 3)
+    action = np.empty((4, 3))
+    for group, values in zip(groups, params):
+        action[list(group)] = values
+    return action.ravel()
+
+
+def to_unit(params: np.ndarray, space: str) -> np.ndarray:
+    """Physical [m] -> the [0, 1] coordinates CMA-ES works in (per action bound)."""
+    n = len(SPACES[space])
+    lo, hi = np.tile(ACTION_LOWER_PER_LEG, n), np.tile(ACTION_UPPER_PER_LEG, n)
+    return (np.asarray(params, float) - lo) / (hi - lo)
+
+
+def from_unit(z: np.ndarray, space: str) -> np.ndarray:
+    """[0, 1] coordinates -> physical parameters [m], clipped to the action bounds."""
+    n = len(SPACES[space])
+    lo, hi = np.tile(ACTION_LOWER_PER_LEG, n), np.tile(ACTION_UPPER_PER_LEG, n)
+    return lo + np.clip(np.asarray(z, float), 0.0, 1.0) * (hi - lo)
+
+
+# --------------------------------------------------------------------------------------------------- episodes
+
+
+def run_episode(task: str, action: Sequence[float], seed: int, task_kwargs: Optional[dict] = None) -> Dict:
+    """One episode of `task` (seed `seed`) under the constant `action`, run to its end (goal, fall, time limit).
+
+    Returns plain data: distance [m], cost_of_transport (None when the robot did not move forward), success,
+    fallen, steps, seconds [s] of simulated time.
+    """
+    env = suite.load("laelaps", task, task_kwargs={"random": int(seed), **(task_kwargs or {})})
+    action = np.asarray(action, float)
+    timestep = env.reset()
+    steps = 0
+    while not timestep.last():
+        timestep = env.step(action)
+        steps += 1
+    m = env.task.metrics
+    distance = float(m["episode_distance"])
+    cot = float(m["cost_of_transport"])
+    return {"seed": int(seed), "distance": distance,
+            "cost_of_transport": cot if np.isfinite(cot) and cot >= 0 else None,
+            "success": bool(m["success"]), "fallen": bool(m["fallen"]), "steps": steps,
+            "seconds": float(env.physics.time())}
+
+
+def _run_episode_job(job):
+    return run_episode(*job)
+
+
+def episode_cost(episode: Dict, goal: float, failure_cost: float) -> float:
+    """CoT if the episode reached the goal, else failure_cost * (2 - progress) (see the module docstring)."""
+    if episode["success"] and episode["cost_of_transport"] is not None:
+        return float(episode["cost_of_transport"])
+    progress = min(max(episode["distance"], 0.0), goal) / goal
+    return float(failure_cost * (2.0 - progress))
+
+
+def summarise(action, episodes: List[Dict], goal: float, failure_cost: float) -> Dict:
+    """A candidate's record: its action, per-episode results, cost (the search objective) and means."""
+    cots = [e["cost_of_transport"] for e in episodes if e["success"] and e["cost_of_transport"] is not None]
+    return {
+        "action": [float(v) for v in action],
+        "cost": float(np.mean([episode_cost(e, goal, failure_cost) for e in episodes])),
+        "cost_of_transport": float(np.mean(cots)) if cots else None,  # over successful episodes only
+        "cost_of_transport_episodes": len(cots),
+        "success": float(np.mean([e["success"] for e in episodes])),
+        "speed": float(np.mean([e["distance"] / e["seconds"] for e in episodes])),
+        "episodes": episodes,
+    }
+
+
+# ---------------------------------------------------------------------------------------------- the search log
+
+
+class EvaluationLog:
+    """The JSON-lines log of evaluated candidates: line 1 the search config, then one candidate per line.
+
+    Looking a candidate up by its exact action makes a rerun replay the search without simulating it again.
+    """
+
+    def __init__(self, path: str, config: Dict):
+        self.path = path
+        self.records: Dict[tuple, Dict] = {}
+        if os.path.exists(path) and os.path.getsize(path) > 0:
+            self._load(config)
+        else:
+            os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+            with open(path, "w") as f:
+                f.write(json.dumps({"config": config}) + "\n")
+
+    def _load(self, config: Dict):
+        with open(self.path) as f:
+            lines = f.read().splitlines()
+        stored = json.loads(lines[0]).get("config") or {}
+        # More generations extend the same search (CMA-ES samples do not depend on its iteration limit).
+        diff = sorted(k for k in set(stored) | set(config) if k != "generations" and stored.get(k) != config.get(k))
+        if diff:
+            raise ValueError(f"{self.path} logs a search with other settings ({', '.join(diff)} differ); give "
+                             "another --evaluations file or delete it to start over")
+        for line in lines[1:]:
+            try:
+                record = json.loads(line)
+            except json.JSONDecodeError:
+                break  # the last line was cut short by a kill: simulate that candidate again
+            self.records[tuple(record["action"])] = record
+
+    def get(self, action) -> Optional[Dict]:
+        return self.records.get(tuple(float(v) for v in action))
+
+    def add(self, record: Dict):
+        self.records[tuple(record["action"])] = record
+        with open(self.path, "a") as f:
+            f.write(json.dumps(record, allow_nan=False) + "\n")
+            f.flush()
+            os.fsync(f.fileno())
+
+
+def write_json_atomic(path: str, data) -> None:
+    """Writes strict JSON to `path` through a temporary file and a rename, so a kill never leaves half a file."""
+    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+    tmp = f"{path}.tmp{os.getpid()}"
+    with open(tmp, "w") as f:
+        json.dump(data, f, indent=1, allow_nan=False)
+        f.write("\n")
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+
+
+# ------------------------------------------------------------------------------------------------------ search
+
+
+def ranked(records, k: int) -> List[Dict]:
+    """The `k` lowest-cost candidates (ties broken by the order they were evaluated)."""
+    return sorted(records, key=lambda r: r["cost"])[:k]
+
+
+def gait_document(best: Dict, runners_up: List[Dict], config: Dict, stats: Dict) -> Dict:
+    """The `--output` JSON: the best gait, its search episodes' results and how the search ran."""
+    return {
+        "action": best["action"],
+        "task": config["task"],
+        "episodes": best["episodes"],
+        "cost_of_transport": best["cost_of_transport"],
+        "cost_of_transport_episodes": best["cost_of_transport_episodes"],
+        "success": best["success"],
+        "speed": best["speed"],
+        "cost": best["cost"],
+        "search": {**config, **stats,
+                   "runners_up": [{k: r[k] for k in ("action", "cost", "cost_of_transport", "success", "speed")}
+                                  for r in runners_up]},
+        "note": "cost_of_transport is the mean over the episodes that reached the goal (null if none did); "
+                "episodes are the search's own seeds, evaluate the gait on other seeds before comparing it",
+    }
+
+
+def _evaluate_generation(candidates, config, log, pool, bar) -> List[Dict]:
+    """Records of `candidates` (physical actions): from the log when known, else simulated (in `pool` if given)."""
+    todo = [a for a in candidates if log.get(a) is None]
+    jobs = [(config["task"], a.tolist(), s, config["task_kwargs"]) for a in todo for s in config["seeds"]]
+    if bar is not None:
+        bar.update(len(candidates) * len(config["seeds"]) - len(jobs))
+    results = []
+    mapper = pool.imap if pool is not None else map
+    t0 = time.time()
+    for result in mapper(_run_episode_job, jobs):
+        results.append(result)
+        if bar is not None:
+            bar.update(1)
+    n = len(config["seeds"])
+    wall = (time.time() - t0) / max(len(todo), 1)  # per candidate: sums to the search's simulation wall clock
+    for i, action in enumerate(todo):
+        record = summarise(action, results[i * n:(i + 1) * n], config["goal_distance"], config["failure_cost"])
+        log.add({**record, "wall_clock_s": round(wall, 2)})
+    return [log.get(a) for a in candidates]
+
+
+def search(config: Dict, log: EvaluationLog, output: str, num_workers: int = 1, progress: bool = True,
+           runners_up: int = 5) -> Dict:
+    """CMA-ES over the [0, 1]-scaled constant-action space; writes `output` after every generation."""
+    import cma
+    from tqdm.auto import tqdm
+
+    space = config["space"]
+    start = to_unit(np.tile(config["start"], len(SPACES[space])), space)
+    # cma reads seed 0 as "seed from the clock": shift by one so every --seed is reproducible.
+    es = cma.CMAEvolutionStrategy(start, config["sigma0"], {
+        "seed": config["seed"] + 1, "popsize": config["popsize"], "bounds": [0.0, 1.0],
+        "maxiter": config["generations"], "verbose": -9})
+    total = config["generations"] * config["popsize"] * len(config["seeds"])
+    bar = tqdm(total=total, unit="episode", desc="tune_gait", disable=not progress)
+    pool = multiprocessing.get_context("spawn").Pool(num_workers) if num_workers > 1 else None
+    t0 = time.time()
+    generation = 0
+    try:
+        while not es.stop():
+            z = es.ask()
+            candidates = [expand(from_unit(zi, space), space) for zi in z]
+            records = _evaluate_generation(candidates, config, log, pool, bar)
+            es.tell(z, [r["cost"] for r in records])
+            generation += 1
+            top = ranked(log.records.values(), runners_up + 1)
+            bar.set_postfix(best_cost=f"{top[0]['cost']:.3f}", success=f"{top[0]['success']:.0%}")
+            stats = {"generations_run": generation, "evaluations": len(log.records),
+                     "episodes_simulated": len(log.records) * len(config["seeds"]),
+                     "cma_stop": {k: str(v) for k, v in es.stop().items()},
+                     "wall_clock_s_this_run": round(time.time() - t0, 1),
+                     "wall_clock_s_all_runs": round(sum(r.get("wall_clock_s", 0.0) for r in log.records.values()),
+                                                    1)}
+            write_json_atomic(output, gait_document(top[0], top[1:], config, stats))
+    finally:
+        bar.close()
+        if pool is not None:
+            pool.close()
+            pool.join()
+    return json.load(open(output))
+
+
+def format_table(records: List[Dict], space: str) -> str:
+    """The best gait and the runners-up, one row each, the action shown per leg group."""
+    groups = ["+".join(LEGS[i] for i in g) for g in SPACES[space]]
+    head = "rank  cost   CoT    success  speed(m/s)  " + "  ".join(f"{g} (x0, y0, a)" for g in groups)
+    rows = [head]
+    for i, r in enumerate(records):
+        a = np.asarray(r["action"]).reshape(4, 3)
+        cot = "  n/a" if r["cost_of_transport"] is None else f"{r['cost_of_transport']:.3f}"
+        vals = "  ".join("({:+.4f}, {:+.4f}, {:.4f})".format(*a[g[0]]) for g in SPACES[space])
+        rows.append(f"{i:>4}  {r['cost']:.3f}  {cot}  {r['success']:>6.0%}   {r['speed']:.3f}       {vals}")
+    return "\n".join(rows)
+
+
+# --------------------------------------------------------------------------------------------------------- CLI
+
+
+def check_flags(f) -> None:
+    """Refuses impossible flag values with a message naming the flag, the value and what is allowed."""
+    tasks = suite.TASKS_BY_DOMAIN[suite.DOMAIN]
+    cli.check(f.task in tasks, "task", f.task, f"one of {list(tasks)}")
+    cli.check(f.episodes >= 1, "episodes", f.episodes, "an integer >= 1")
+    cli.check(f.popsize >= 2, "popsize", f.popsize, "an integer >= 2 (CMA-ES ranks at least two samples)")
+    cli.check(f.generations >= 1, "generations", f.generations, "an integer >= 1")
+    cli.check(0 < f.sigma0 <= 1, "sigma0", f.sigma0, "a number in (0, 1] (a fraction of each bound range)")
+    cli.check(f.failure_cost > 0, "failure_cost", f.failure_cost, "a number > 0")
+    cli.check(f.seed >= 0, "seed", f.seed, "an integer >= 0")
+    cli.check(f.num_workers >= 1, "num_workers", f.num_workers, "an integer >= 1")
+    cli.check(f.runners_up >= 0, "runners_up", f.runners_up, "an integer >= 0")
+    cli.check(f.output.endswith(".json"), "output", f.output, "a path ending in .json")
+    try:
+        start = np.array([float(v) for v in f.start])
+    except ValueError:
+        start = np.array([np.nan])
+    bounds = f"three numbers x0,y0,a [m] within {ACTION_LOWER_PER_LEG.tolist()} .. {ACTION_UPPER_PER_LEG.tolist()}"
+    cli.check(start.shape == (3,) and bool(np.all((start >= ACTION_LOWER_PER_LEG) & (start <= ACTION_UPPER_PER_LEG))),
+              "start", ",".join(f.start), bounds)
+
+
+def _goal_distance(task: str) -> float:
+    return float(suite.build_task(task)._goal_distance)  # pylint: disable=protected-access
+
+
+def search_config(f) -> Dict:
+    """Everything that determines the search's results (the evaluation log refuses to mix two configs)."""
+    return {"optimiser": "CMA-ES (cma package)", "task": f.task, "task_kwargs": {}, "space": f.space,
+            "seeds": list(range(f.episode_seed, f.episode_seed + f.episodes)), "popsize": f.popsize,
+            "generations": f.generations, "sigma0": f.sigma0, "start": [float(v) for v in f.start],
+            "failure_cost": f.failure_cost, "seed": f.seed, "goal_distance": _goal_distance(f.task)}
+
+
+def run(f) -> int:
+    """The tool on parsed flag values `f`: search, print the best gait and the runners-up, write `--output`."""
+    check_flags(f)
+    config = search_config(f)
+    evaluations = f.evaluations or os.path.splitext(f.output)[0] + "_evaluations.jsonl"
+    log = EvaluationLog(evaluations, config)
+    if log.records:
+        print(f"resuming: {len(log.records)} candidates already in {evaluations}", file=sys.stderr)
+    t0 = time.time()
+    gait = search(config, log, f.output, f.num_workers, f.progress, f.runners_up)
+    top = ranked(log.records.values(), f.runners_up + 1)
+    print(format_table(top, f.space))
+    print(f"best action (12 numbers, RF RH LF LH): {json.dumps([round(v, 5) for v in gait['action']])}")
+    print(f"{len(log.records)} candidates, {len(log.records) * len(config['seeds'])} episodes; "
+          f"{time.time() - t0:.0f} s in this run; wrote {f.output}")
+    return 0
+
+
+def main(argv):
+    cli.no_positional_args(argv)
+    return run(flags.FLAGS)
+
+
+if __name__ == "__main__":
+    define_flags()
+    cli.run(main)
