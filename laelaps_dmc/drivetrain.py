@@ -75,24 +75,24 @@ def _is_finite_number(value) -> bool:
         math.isfinite(float(value))
 
 
-# Defaults. Paper numbers win; the rest are cited in BUILD_NOTES.md (datasheet rows of
-# shared/research/laelaps_params.md and motors_and_cot.md) or marked ASSUMED there.
+# Defaults. Paper numbers win; every other number is cited in docs/sources.md ("Drivetrain: hip",
+# "Drivetrain: knee", "Friction") or marked ASSUMED there.
 DEFAULT_HIP = ActuationUnit(
     gearbox_ratio=343.0 / 8.0,     # paper 2.1: GP52C 8/343
     belt_ratio=BELT_RATIO,
-    rotor_inertia=2.09e-5,         # EC45 250 W rotor, 209 g cm^2 (L2-main Irotor1)
+    rotor_inertia=2.09e-5,         # EC45 250 W rotor, 209 g cm^2 (Laelaps-II-simulator main.m Irotor1)
     torque_constant=0.0529,        # ASSUMED: 2x the 24 V winding's 26.4 mN m/A (48 V winding not found)
     winding_resistance=0.345,      # ASSUMED: K_M = 0.09 N m/sqrt(W), 25 % below the RE50's 0.12
-    viscous_friction=0.1,          # ASSUMED until identified (laelaps_params 4.2)
-    coulomb_friction=0.6,          # ASSUMED: Laelaps I joint static friction (L1-BT)
+    viscous_friction=0.1,          # ASSUMED until identified (docs/sources.md, Friction)
+    coulomb_friction=0.6,          # ASSUMED: Laelaps I joint static friction (docs/sources.md, Friction)
     torque_limit=70.21,            # paper 2.2
 )
 DEFAULT_KNEE = ActuationUnit(
     gearbox_ratio=637.0 / 12.0,    # paper 2.1: GP52C 12/637
     belt_ratio=BELT_RATIO,
-    rotor_inertia=5.42e-5,         # RE50 200 W rotor, 542 g cm^2 (L2-main Irotor2)
-    torque_constant=0.0934,        # RE50 48 V: 93.4 mN m/A (motors_and_cot A.2 b, SECONDARY)
-    winding_resistance=0.608,      # RE50 48 V: 0.608 ohm (motors_and_cot A.2 b, SECONDARY)
+    rotor_inertia=5.42e-5,         # RE50 200 W rotor, 542 g cm^2 (Laelaps-II-simulator main.m Irotor2)
+    torque_constant=0.0934,        # RE50 48 V: 93.4 mN m/A (SECONDARY; docs/sources.md, Drivetrain: knee)
+    winding_resistance=0.608,      # RE50 48 V: 0.608 ohm (SECONDARY; docs/sources.md, Drivetrain: knee)
     viscous_friction=0.1,
     coulomb_friction=0.6,
     torque_limit=109.76,           # paper 2.2

@@ -8,7 +8,7 @@ is the tibia's absolute angle and the relative knee angle is q_C = q_arm - q_hip
     x = -L1 sin(q_hip) - L2 sin(q_arm)
     y = -L1 cos(q_hip) - L2 cos(q_arm)
 
-with the femur L1 = 0.25 m and the knee-to-toe virtual leg L2 = 0.35 m (laelaps_params.md section 6.1; the model's
+with the femur L1 = 0.25 m and the knee-to-toe virtual leg L2 = 0.35 m (docs/sources.md, Leg geometry; the model's
 toe site sits at 0.35 m from the knee along the tibia axis with the ankle on its stop).
 """
 

@@ -16,7 +16,7 @@ LEGS = ("RF", "RH", "LF", "LH")
 #: Joint type of each actuator, in actuator order (per leg: hip, then knee).
 ACTUATOR_JOINT_TYPES = ("hip", "knee") * len(LEGS)
 
-#: Default ankle-spring preload [N]: the Misumi extension spring's initial tension (laelaps_params.md section 3, L2-main).
+#: Default ankle-spring preload [N]: the Misumi extension spring's initial tension (docs/sources.md, Ankle spring).
 ANKLE_PRELOAD = 123.6
 #: Total robot mass [kg] (paper section 2.1).
 TOTAL_MASS = 40.0

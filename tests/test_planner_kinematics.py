@@ -89,7 +89,7 @@ def test_ik_then_fk_returns_the_target():
     xf, yf = kinematics.forward(q_hip, q_arm)
     np.testing.assert_allclose(xf, x, atol=1e-12)
     np.testing.assert_allclose(yf, y, atol=1e-12)
-    # Datasheet example (laelaps_params.md 6.1): toe 0.58 m below the hip.
+    # Worked IK example (docs/sources.md, Leg geometry): toe 0.58 m below the hip.
     q_hip, q_arm, _ = kinematics.inverse(0.0, -0.58)
     assert q_hip == pytest.approx(-0.3075, abs=1e-4) and q_arm == pytest.approx(0.2179, abs=1e-4)
 
