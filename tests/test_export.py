@@ -1,0 +1,128 @@
+"""`python -m laelaps_dmc.export`: the ONNX file computes load_policy's action (issue 14).
+
+Needs the `onnx` extra (onnx, onnxruntime); skipped without it. ~5 s.
+"""
+
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import torch
+
+onnx = pytest.importorskip("onnx")
+ort = pytest.importorskip("onnxruntime")
+
+from laelaps_dmc import export, load_policy, suite  # noqa: E402
+from laelaps_dmc.observations import flatten_observation  # noqa: E402
+from laelaps_dmc.policy import build_mlp, policy_data  # noqa: E402
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+SHIPPED = os.path.join(ROOT, "agents", "trot_energy_sac", "policy.pt")
+
+
+def _session(path):
+    return ort.InferenceSession(path, providers=["CPUExecutionProvider"])
+
+
+def _onnx_actions(path, observations):
+    return _session(path).run(["action"], {"observation": np.asarray(observations, np.float32)})[0]
+
+
+def _reference(policy, observations):
+    return np.stack([policy(row) for row in observations])
+
+
+def _synthetic_policy(path, *, obs_dim, activation, hidden, seed, weight_scale=1.0):
+    """A policy file with random weights, asymmetric bounds and the given activation (no training needed)."""
+    torch.manual_seed(seed)
+    sizes = [obs_dim, *hidden, 24]
+    layers = [{"weight": torch.randn(o, i) * weight_scale / np.sqrt(i), "bias": torch.randn(o) * 0.5}
+              for i, o in zip(sizes[:-1], sizes[1:])]
+    low = -0.3 + 0.05 * np.arange(12) / 12
+    high = low + 0.1 + 0.1 * np.linspace(0, 1, 12)
+    data = policy_data(task_name="trot", obs_dim=obs_dim, action_dim=12, observation_keys=["a"] * 3,
+                       action_low=low, action_high=high, actor_mlp=build_mlp(layers, activation),
+                       hidden_sizes=hidden, activation=activation, config={}, step=7)
+    torch.save(data, path)
+    return path
+
+
+@pytest.fixture(scope="module")
+def shipped_onnx(tmp_path_factory):
+    out = str(tmp_path_factory.mktemp("onnx") / "policy.onnx")
+    policy = export.export(SHIPPED, out)
+    return out, policy
+
+
+def test_shipped_policy_matches_load_policy_on_random_observations(shipped_onnx):
+    path, policy = shipped_onnx
+    obs = export.random_observations(2000, 90, seed=3)
+    actions = _onnx_actions(path, obs)
+    assert actions.shape == (2000, 12) and actions.dtype == np.float32
+    np.testing.assert_allclose(actions, _reference(policy, obs), rtol=0, atol=1e-5)
+    assert np.all(actions >= policy.action_low - 1e-7) and np.all(actions <= policy.action_high + 1e-7)
+    # The comparison is not vacuous: the actions vary across observations and are not all at the bounds.
+    assert np.ptp(actions, axis=0).min() > 1e-3
+
+
+def test_shipped_policy_matches_on_the_robots_own_observations(shipped_onnx):
+    path, policy = shipped_onnx
+    env = suite.load("laelaps", "trot_energy", task_kwargs={"random": 0})
+    timestep, rows = env.reset(), []
+    for _ in range(4):
+        rows.append(flatten_observation(timestep.observation))
+        timestep = env.step(policy(timestep.observation))
+    rows = np.stack(rows)
+    np.testing.assert_allclose(_onnx_actions(path, rows), _reference(policy, rows), rtol=0, atol=1e-5)
+    # batch 1 (one control step on the robot) gives the same numbers as a row of a batch
+    np.testing.assert_array_equal(_onnx_actions(path, rows[:1]), _onnx_actions(path, rows)[:1])
+
+
+def test_file_names_shapes_and_metadata(shipped_onnx):
+    path, policy = shipped_onnx
+    session = _session(path)
+    (inp,), (out,) = session.get_inputs(), session.get_outputs()
+    assert (inp.name, inp.shape, inp.type) == ("observation", ["batch", 90], "tensor(float)")
+    assert (out.name, out.shape, out.type) == ("action", ["batch", 12], "tensor(float)")
+    meta = session.get_modelmeta().custom_metadata_map
+    assert meta["task_name"] == "trot_energy" and meta["step"] == str(policy.step)
+    assert json.loads(meta["observation_keys"]) == list(policy.observation_keys)
+    np.testing.assert_allclose(json.loads(meta["action_low"]), policy.action_low)
+    model = onnx.load(path)
+    assert model.opset_import[0].version == export.OPSET and model.ir_version == export.IR_VERSION
+
+
+@pytest.mark.parametrize("activation,obs_dim,hidden", [("tanh", 91, [32]), ("elu", 90, [64, 32, 16])])
+def test_other_activations_and_step_progress(tmp_path, activation, obs_dim, hidden):
+    pt = _synthetic_policy(str(tmp_path / "p.pt"), obs_dim=obs_dim, activation=activation, hidden=hidden, seed=1,
+                           weight_scale=3.0)
+    policy = export.export(pt, str(tmp_path / "p.onnx"))
+    obs = export.random_observations(500, obs_dim, seed=4)
+    actions = _onnx_actions(str(tmp_path / "p.onnx"), obs)
+    reference = _reference(policy, obs)
+    np.testing.assert_allclose(actions, reference, rtol=0, atol=1e-5)
+    assert np.isclose(reference, policy.action_high).any()  # large weights: the saturated tanh and clip are checked
+
+
+def test_check_detects_a_file_that_does_not_match(tmp_path, shipped_onnx):
+    path, policy = shipped_onnx
+    assert export.check(path, policy, samples=200, tolerance=1e-5) <= 1e-5
+    other = load_policy(_synthetic_policy(str(tmp_path / "other.pt"), obs_dim=90, activation="relu", hidden=[8],
+                                          seed=2))
+    with pytest.raises(ValueError, match="differs from load_policy"):
+        export.check(path, other, samples=200, tolerance=1e-5)
+
+
+def test_command_line(tmp_path):
+    env = dict(os.environ, MUJOCO_GL="egl")
+    out = tmp_path / "robot.onnx"
+    proc = subprocess.run([sys.executable, "-m", "laelaps_dmc.export", SHIPPED, "--output", str(out),
+                           "--check_samples", "300"], capture_output=True, text=True, env=env, timeout=120)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert out.is_file() and "checked: onnxruntime matches load_policy within" in proc.stdout
+    proc = subprocess.run([sys.executable, "-m", "laelaps_dmc.export", str(tmp_path / "missing.pt")],
+                          capture_output=True, text=True, env=env, timeout=120)
+    assert proc.returncode == 2 and "missing.pt does not exist" in proc.stderr and "Traceback" not in proc.stderr
