@@ -24,6 +24,7 @@ No TorchRL code is needed here.
 
 from __future__ import annotations
 
+import json
 import os
 from typing import Any, Callable, Mapping, Optional
 
@@ -173,7 +174,7 @@ def random_policy(env, seed: Optional[int] = None) -> PolicyFn:
 
 
 def make_policy(spec, env, seed: Optional[int] = None) -> PolicyFn:
-    """A policy from `spec`: "nominal", "random" (seeded by `seed`), the path of a policy.pt, or a callable.
+    """A policy from `spec`: "nominal", "random" (seeded by `seed`), `constant:PATH.json`, a policy.pt path, or a callable.
 
     Raises FileNotFoundError / ValueError naming the bad spec.
     """
@@ -183,4 +184,82 @@ def make_policy(spec, env, seed: Optional[int] = None) -> PolicyFn:
         return nominal_policy(env)
     if spec == "random":
         return random_policy(env, seed)
+    if isinstance(spec, str) and spec.startswith(CONSTANT_PREFIX):
+        return constant_policy(spec[len(CONSTANT_PREFIX):], env)
     return load_policy(spec)
+
+
+# ---------------------------------------------------------------------------------------- constant:PATH.json
+
+#: `constant:PATH.json`: a JSON file whose "action" holds the 12 numbers of one constant action (eq. 10), such as
+#: `python -m laelaps_dmc.tune_gait`'s output.
+CONSTANT_PREFIX = "constant:"
+
+
+def load_constant_action(path, lower=None, upper=None) -> np.ndarray:
+    """The "action" of a JSON file as a float64 (12,) array [m], checked for shape, finiteness and the bounds.
+
+    Args:
+      path: a JSON file holding an object with "action": 12 numbers (x0, y0, a per leg, RF, RH, LF, LH).
+      lower, upper: the task's action bounds (`env.action_spec()`); None skips the bounds check.
+
+    Raises:
+      FileNotFoundError: `path` does not exist.
+      ValueError: not JSON, no "action", wrong shape, non-finite or out-of-bounds entries (named).
+    """
+    path = os.fspath(path)
+    if not os.path.isfile(path):
+        raise FileNotFoundError(f"constant-action file {path} does not exist (give constant:PATH.json)")
+    try:
+        with open(path) as f:
+            data = json.load(f)
+    except (json.JSONDecodeError, UnicodeDecodeError) as e:
+        raise ValueError(f"constant-action file {path} is not valid JSON: {e}") from None
+    if not isinstance(data, dict) or "action" not in data:
+        raise ValueError(f"constant-action file {path} has no \"action\" entry (expected a JSON object with "
+                         "\"action\": 12 numbers)")
+    try:
+        action = np.asarray(data["action"], dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(f"constant-action file {path}: \"action\" must be 12 numbers, got {data['action']!r}") from None
+    if action.shape != (12,):
+        raise ValueError(f"constant-action file {path}: \"action\" has shape {action.shape}; expected (12,): "
+                         "(x0, y0, a) for RF, RH, LF, LH")
+    if not np.all(np.isfinite(action)):
+        raise ValueError(f"constant-action file {path}: \"action\" has non-finite entries at indices "
+                         f"{np.flatnonzero(~np.isfinite(action)).tolist()}")
+    if lower is not None and upper is not None:
+        lower, upper = np.asarray(lower, float), np.asarray(upper, float)
+        bad = np.flatnonzero((action < lower - 1e-12) | (action > upper + 1e-12))
+        if bad.size:
+            entries = ", ".join(f"[{i}]={action[i]:.4g} not in [{lower[i]:.4g}, {upper[i]:.4g}]" for i in bad)
+            raise ValueError(f"constant-action file {path}: \"action\" is outside the task's action bounds: {entries}")
+    return action
+
+
+def constant_policy(path, env) -> PolicyFn:
+    """The constant action of the JSON file `path` (see `load_constant_action`), checked against `env`'s bounds."""
+    spec = env.action_spec()
+    action = load_constant_action(path, spec.minimum, spec.maximum)
+    return lambda observation: action
+
+
+def check_policy_spec(spec, lower=None, upper=None) -> None:
+    """Checks that `spec` names a loadable policy, without running anything.
+
+    "nominal", "random" and callables are always valid; `constant:PATH.json` must load and pass
+    `load_constant_action` (with the bounds `lower`, `upper` when given); anything else must be a loadable policy.pt.
+
+    Raises:
+      FileNotFoundError, ValueError: naming the spec and what is wrong with it.
+    """
+    if callable(spec) or spec in NAMED_POLICIES:
+        return
+    if not isinstance(spec, (str, os.PathLike)) or not os.fspath(spec):
+        raise ValueError(f"policy {spec!r}: expected one of {list(NAMED_POLICIES)}, {CONSTANT_PREFIX}PATH.json or the "
+                         "path of a policy.pt")
+    spec = os.fspath(spec)
+    if spec.startswith(CONSTANT_PREFIX):
+        load_constant_action(spec[len(CONSTANT_PREFIX):], lower, upper)
+    else:
+        load_policy(spec)

@@ -243,18 +243,19 @@ def _evaluate_generation(candidates, config, log, pool, bar) -> List[Dict]:
     jobs = [(config["task"], a.tolist(), s, config["task_kwargs"]) for a in todo for s in config["seeds"]]
     if bar is not None:
         bar.update(len(candidates) * len(config["seeds"]) - len(jobs))
-    results = []
     mapper = pool.imap if pool is not None else map
+    n = len(config["seeds"])
+    results = []
     t0 = time.time()
-    for result in mapper(_run_episode_job, jobs):
+    for result in mapper(_run_episode_job, jobs):  # in job order: a candidate's n episodes arrive together
         results.append(result)
         if bar is not None:
             bar.update(1)
-    n = len(config["seeds"])
-    wall = (time.time() - t0) / max(len(todo), 1)  # per candidate: sums to the search's simulation wall clock
-    for i, action in enumerate(todo):
-        record = summarise(action, results[i * n:(i + 1) * n], config["goal_distance"], config["failure_cost"])
-        log.add({**record, "wall_clock_s": round(wall, 2)})
+        if len(results) == n:  # log each candidate as soon as it is done, so a kill loses at most one
+            action = todo.pop(0)
+            record = summarise(action, results, config["goal_distance"], config["failure_cost"])
+            log.add({**record, "wall_clock_s": round(time.time() - t0, 2)})
+            results, t0 = [], time.time()
     return [log.get(a) for a in candidates]
 
 
