@@ -57,7 +57,10 @@ Sources of every number: BUILD_NOTES.md, "Model parameters". -->
   </default>
 
   <worldbody>
-    <body name="trunk" childclass="laelaps">
+    <body name="trunk" childclass="laelaps" pos="0 0 0.522">
+      <!-- The free joint is for plain MuJoCo users (assets/scene.xml); the composer Entity removes it, as composer's
+           add_free_entity gives the attached robot its own. -->
+      <freejoint name="root"/>
       <!-- mass is set so that the whole robot weighs 40 kg (paper 2.1); inertia from the URDF (0.6x0.5x0.1 m box) -->
       <inertial pos="0 0 0" mass="33.8654" diaginertia="0.87 1.23 2.03"/>
       <geom name="trunk" class="collision" type="box" size="0.3 0.14 0.05" rgba="0.2 0.35 0.6 1" group="2"/>

@@ -73,7 +73,7 @@ def raw_cost(option):
 
 def main():
     gaps, errors, swing, wall, env = trot()
-    print(f"nominal trot 10 s: distance {env.task.metrics['episode_distance']:.3f} m, "
+    print(f"nominal trot 10 s: distance {env.task.metrics['distance']:.3f} m, "
           f"CoT {env.task.metrics['cost_of_transport']:.3f}")
     print(f"knee-loop gap, solref (0.0004, 1): max {1e3 * gaps.max():.4f} mm")
     gaps_default, *_ = trot(seconds=2.0, loop_solref=[0.02, 1])

@@ -1,12 +1,28 @@
-"""Trotting arenas: the paper's level terrain and the CSL treadmill-robot set-up (paper sections 1 and 3)."""
+"""Trotting arenas: the paper's level terrain and the CSL treadmill-robot set-up (paper sections 1 and 3).
+
+The arena contract (`TrottingArena`), in the manner of dm_control's locomotion arenas: the Task asks the arena for
+  * `ground_height(x, y)`: the height of the walking surface under a point [m] (spawning and the fall test use it);
+  * `progress_offset(physics)`: how far the ground surface has carried the robot backward [m] (a treadmill's belt
+    travel, 0 on fixed ground), added to the trunk's x so progress is measured relative to the surface;
+  * `on_track(physics, xy)`: whether the trunk is still over the walkable area;
+  * `control_tick(physics)`: a hook at every 500 Hz control tick, for surfaces that move (the belt);
+  * `regenerate(random_state)`: a new episode's geometry (called by `initialize_episode_mjcf`); an arena whose
+    regeneration changes the MJCF says so with `recompile_on_regenerate`, and the environment then recompiles
+    every episode.
+"""
 
 from __future__ import annotations
 
 import numpy as np
 from dm_control import composer
 
-#: Ground friction: ASSUMED 1.0, between MATLAB's 0.8-0.9 and Gazebo's 1.2 (laelaps_params.md section 7).
-GROUND_FRICTION = (1.0, 0.005, 0.0001)
+from laelaps_dmc import scene
+
+#: Ground friction (sliding, torsional, rolling), from assets/scene.xml's floor: sliding 1.0 is ASSUMED, between
+#: MATLAB's 0.8-0.9 and Gazebo's 1.2 (docs/sources.md, "Contact and ground").
+GROUND_FRICTION = scene.ground_friction()
+#: Treadmill belt speeds accepted [m/s]: Laelaps II trots at 0.2-0.5 m/s; above 2 m/s it could not keep up.
+MAX_BELT_SPEED = 2.0
 
 
 def _add_visual_assets(mjcf_root):
@@ -20,8 +36,18 @@ def _add_visual_assets(mjcf_root):
                                reflectance=.2)
 
 
-class _TrottingArena(composer.Arena):
-    """Shared parts: light, sky, and the top camera looking down on the track."""
+def _check_number(owner: str, name: str, value, low: float, high: float = np.inf, low_open: bool = False) -> float:
+    """`value` as a float in [low, high] (or (low, high]); ValueError naming it and the range otherwise."""
+    ok = isinstance(value, (int, float, np.floating, np.integer)) and not isinstance(value, bool) \
+        and np.isfinite(value) and (value > low if low_open else value >= low) and value <= high
+    if not ok:
+        bracket = "(" if low_open else "["
+        raise ValueError(f"{owner} {name}={value!r} must be a number in {bracket}{low:g}, {high:g}]")
+    return float(value)
+
+
+class TrottingArena(composer.Arena):
+    """The arena contract of the trotting tasks (see the module docstring), with the shared light and top camera."""
 
     def _add_top_camera(self, centre_x: float, height: float = 10.0, half_extent: float = 5.0):
         fovy = np.rad2deg(2 * np.arctan2(half_extent, height))
@@ -40,19 +66,38 @@ class _TrottingArena(composer.Arena):
         return self._top_camera
 
     @property
-    def surface_height(self) -> float:
-        """Height of the walking surface above the world origin [m]."""
+    def ground_geoms(self):
+        """The geoms the robot walks on."""
+        raise NotImplementedError
+
+    def ground_height(self, x: float, y: float) -> float:
+        """Height of the walking surface under the point (x, y) [m], world frame."""
         return 0.0
 
-    def belt_travel(self, physics) -> float:
-        """Distance the ground surface has moved backward since the episode start [m] (0 on fixed ground)."""
+    def progress_offset(self, physics) -> float:
+        """Distance the ground surface has moved backward (-x) since the episode start [m]; 0 on fixed ground."""
         return 0.0
 
-    def robot_on_track(self, physics, xy) -> bool:
+    def on_track(self, physics, xy) -> bool:
+        """Whether a point (x, y) [m] is over the walkable area."""
         return True
 
+    def control_tick(self, physics) -> None:
+        """Called at every control tick (500 Hz), before the tick's torques act; fixed ground does nothing."""
 
-class Floor(_TrottingArena):
+    @property
+    def recompile_on_regenerate(self) -> bool:
+        """Whether `regenerate` changes the MJCF, so the environment must recompile every episode."""
+        return False
+
+    def regenerate(self, random_state) -> None:
+        """Draws a new episode's geometry from `random_state`; fixed arenas keep theirs."""
+
+    def initialize_episode_mjcf(self, random_state):
+        self.regenerate(random_state)
+
+
+class Floor(TrottingArena):
     """Level terrain: an infinite plane with a 1 m checker, friction `GROUND_FRICTION`."""
 
     def _build(self, name: str = "floor", size=(20.0, 20.0)):
@@ -73,16 +118,17 @@ class Floor(_TrottingArena):
         return self._size
 
 
-class Treadmill(_TrottingArena):
+class Treadmill(TrottingArena):
     """A lab treadmill: a belt that moves backward (-x) at `belt_speed` under the robot.
 
     The belt is a box on a slide joint with a very large armature (1e6 kg), so the feet's forces do not change its
     speed measurably; its velocity is set at every episode start and every agent step. The belt box is longer than
-    the deck, and the Task-independent `after_step` hook moves it forward by a whole number of `wrap_length` when it
-    has run far enough back: the belt's top is a uniform plane, so the shift is invisible to the contacts, and
-    episodes of any length stay on belt.
+    the deck by 2 `wrap_length` on each side, and at every control tick (2 ms) it is moved forward by `wrap_length`
+    once it has run that far back: the belt's top is a uniform plane, so the shift is invisible to the contacts, and
+    at any accepted speed (<= `MAX_BELT_SPEED`, 4 mm per tick) the belt never runs out from under the robot.
 
-    Dimensions (ASSUMED, BUILD_NOTES.md): deck 3.0 m long and 1.0 m wide, belt surface 0.10 m above the floor.
+    Dimensions (ASSUMED, docs/sources.md, "Arenas"): deck 3.0 m long and 1.0 m wide, belt surface 0.10 m above the
+    floor.
     """
 
     _BELT_ARMATURE = 1e6
@@ -90,50 +136,41 @@ class Treadmill(_TrottingArena):
     def _build(self, name: str = "treadmill", belt_speed: float = 0.15, deck_length: float = 3.0,
                deck_width: float = 1.0, deck_height: float = 0.10):
         super()._build(name=name)
-        for label, value in (("belt_speed", belt_speed), ("deck_length", deck_length), ("deck_width", deck_width),
-                             ("deck_height", deck_height)):
-            if not np.isfinite(value) or (value <= 0 and label != "belt_speed") or (label == "belt_speed" and value < 0):
-                raise ValueError(f"Treadmill {label}={value!r} must be finite and positive "
-                                 f"({'>= 0' if label == 'belt_speed' else '> 0'})")
-        self._belt_speed = float(belt_speed)
-        self._deck_length = float(deck_length)
-        self._deck_width = float(deck_width)
-        self._deck_height = float(deck_height)
+        self._belt_speed = _check_number("Treadmill", "belt_speed", belt_speed, 0.0, MAX_BELT_SPEED)
+        self._deck_length = _check_number("Treadmill", "deck_length", deck_length, 0.0, 20.0, low_open=True)
+        self._deck_width = _check_number("Treadmill", "deck_width", deck_width, 0.0, 5.0, low_open=True)
+        self._deck_height = _check_number("Treadmill", "deck_height", deck_height, 0.0, 1.0, low_open=True)
         self._wrap_length = 1.0
+        self._build_deck()
+        self._add_top_camera(centre_x=0.0, half_extent=self._deck_length / 2 + 0.5)
+        self._wraps = 0
+
+    def _build_deck(self):
         material = _add_visual_assets(self._mjcf_root)
         self._mjcf_root.worldbody.add("geom", type="plane", name="ground", material=material, size=[20, 20, 0.25],
                                       friction=GROUND_FRICTION, contype=0, conaffinity=1)
-        half_height = deck_height / 2
-        # Static frame: visual side rails of the treadmill.
-        for side, y in (("left", 1), ("right", -1)):
+        length, width, half_height = self._deck_length, self._deck_width, self._deck_height / 2
+        for side, y in (("left", 1), ("right", -1)):  # static frame: visual side rails
             self._mjcf_root.worldbody.add(
                 "geom", type="box", name=f"rail_{side}", contype=0, conaffinity=0, rgba=[.3, .3, .3, 1],
-                size=[deck_length / 2 + 0.1, 0.04, half_height + 0.01],
-                pos=[0, y * (deck_width / 2 + 0.04), half_height + 0.01])
+                size=[length / 2 + 0.1, 0.04, half_height + 0.01], pos=[0, y * (width / 2 + 0.04), half_height + 0.01])
         self._belt_body = self._mjcf_root.worldbody.add("body", name="belt", pos=[0, 0, half_height])
         self._belt_joint = self._belt_body.add("joint", name="belt_slide", type="slide", axis=[1, 0, 0],
                                                armature=self._BELT_ARMATURE, damping=0, limited=False)
-        belt_half_length = deck_length / 2 + 2 * self._wrap_length
+        belt_half_length = length / 2 + 2 * self._wrap_length
         self._belt_geom = self._belt_body.add(
-            "geom", type="box", name="belt", size=[belt_half_length, deck_width / 2, half_height],
+            "geom", type="box", name="belt", size=[belt_half_length, width / 2, half_height],
             friction=GROUND_FRICTION, contype=0, conaffinity=1, rgba=[.12, .12, .12, 1], mass=1.0)
         # Stripes every 0.25 m make the belt's motion visible in renders.
         for i in range(int(2 * belt_half_length / 0.25)):
             self._belt_body.add("geom", type="box", name=f"stripe_{i}", contype=0, conaffinity=0, mass=0,
-                                rgba=[.8, .8, .8, 1], size=[0.01, deck_width / 2 - 0.01, 0.0005],
+                                rgba=[.8, .8, .8, 1], size=[0.01, width / 2 - 0.01, 0.0005],
                                 pos=[-belt_half_length + 0.125 + 0.25 * i, 0, half_height])
-        self._add_top_camera(centre_x=0.0, half_extent=deck_length / 2 + 0.5)
-        self._wraps = 0
 
     @property
     def belt_speed(self) -> float:
         """Belt surface speed [m/s]; the surface moves toward -x."""
         return self._belt_speed
-
-    @property
-    def surface_height(self) -> float:
-        """Height of the belt surface above the floor [m]."""
-        return self._deck_height
 
     @property
     def deck_size(self):
@@ -148,6 +185,11 @@ class Treadmill(_TrottingArena):
     def ground_geoms(self):
         return (self._belt_geom,)
 
+    def ground_height(self, x: float, y: float) -> float:
+        """The belt surface's height [m] over the deck; the floor's (0) beside it."""
+        on_deck = abs(x) <= self._deck_length / 2 and abs(y) <= self._deck_width / 2
+        return self._deck_height if on_deck else 0.0
+
     def initialize_episode(self, physics, random_state):
         belt = physics.bind(self._belt_joint)
         belt.qpos = 0.0
@@ -157,17 +199,18 @@ class Treadmill(_TrottingArena):
     def before_step(self, physics, random_state):
         physics.bind(self._belt_joint).qvel = -self._belt_speed
 
-    def after_step(self, physics, random_state):
+    def control_tick(self, physics):
         belt = physics.bind(self._belt_joint)
         if belt.qpos[0] < -self._wrap_length:
             belt.qpos = belt.qpos + self._wrap_length
             self._wraps += 1
-            physics.forward()  # keep the legacy-step kinematics consistent with the moved belt
+            physics.forward()  # contacts and kinematics of this tick see the moved belt
 
-    def belt_travel(self, physics) -> float:
+    def progress_offset(self, physics) -> float:
+        """The belt's travel since the episode start [m]."""
         return float(self._wraps * self._wrap_length - physics.bind(self._belt_joint).qpos[0])
 
-    def robot_on_track(self, physics, xy) -> bool:
+    def on_track(self, physics, xy) -> bool:
         """Whether a point (x, y) [m] lies over the deck."""
         x, y = xy
         return abs(x) <= self._deck_length / 2 and abs(y) <= self._deck_width / 2

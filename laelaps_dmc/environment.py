@@ -1,7 +1,8 @@
 """A composer Environment that steps MuJoCo in C between the 500 Hz control ticks.
 
 Stock `composer.Environment.step` runs Python hooks and the observation updater around every physics substep
-(2500 per agent step here), which costs 1.3-1.9x raw `mj_step` (shared/research/dmc_torchrl_facts.md). The Trot task
+(2500 per agent step here), which costs 1.3-1.9x raw `mj_step` (docs/sources.md, "dm_control / MuJoCo / TorchRL
+behaviour we rely on"). The Trot task
 only acts at its control ticks and its observables only sample on ticks, so `LaelapsEnvironment.step` runs, per tick,
 `task.control_tick` and then `substeps_per_tick` physics steps in one C call, and advances the observation updater
 by the same count. The sequence mj_step2, mj_step x (k-1), mj_step1 is exactly what k calls of dm_control's
@@ -28,7 +29,9 @@ class LaelapsEnvironment(composer.Environment):
     """
 
     def __init__(self, task, *, fast_path: bool = True, **kwargs):
-        kwargs.setdefault("recompile_mjcf_every_episode", False)
+        # Arenas whose per-episode regeneration changes the MJCF need a recompile every episode; others do not.
+        arena = getattr(task, "arena", None)
+        kwargs.setdefault("recompile_mjcf_every_episode", bool(getattr(arena, "recompile_on_regenerate", False)))
         kwargs.setdefault("strip_singleton_obs_buffer_dim", True)
         self._fast_path = bool(fast_path)
         self._tick_callbacks = []

@@ -67,6 +67,10 @@ class Laelaps(composer.Entity):
         self._mjcf_root = mjcf.from_path(asset_path("laelaps.xml"))
         if name:
             self._mjcf_root.model = name
+        # The file's free joint and standing height serve plain MuJoCo users (assets/scene.xml); composer's
+        # add_free_entity gives the attached robot its own free joint at the attachment frame.
+        self._mjcf_root.find("joint", "root").remove()
+        self.trunk.pos = None
         self._apply_drivetrain()
         self._set_ankle_preload(float(ankle_preload))
         self._set_total_mass(float(total_mass))

@@ -1,7 +1,8 @@
 """TorchRL environments for the Laelaps suite.
 
 TorchRL's `DMControlWrapper` only accepts `dm_control.rl.control.Environment` (its `_check_kwargs` is an isinstance
-check) and seeds `task._random`, which a composer task does not have (shared/research/dmc_torchrl_facts.md 5.1).
+check) and seeds `task._random`, which a composer task does not have (docs/sources.md, "dm_control / MuJoCo /
+TorchRL behaviour we rely on").
 `ComposerWrapper` overrides both and adds the task's per-step metrics (`env.task.metrics`) as a `"metrics"`
 sub-tensordict, so energies, distances and cost of transport reach the logs.
 

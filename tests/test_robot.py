@@ -207,7 +207,7 @@ def test_treadmill_carries_a_still_robot_backwards_at_belt_speed():
         env.step(STANCE)
     speed = (physics.bind(robot.trunk).xpos[0] - x0) / 2.0
     assert speed == pytest.approx(-0.3, rel=0.1)
-    assert env.task.arena.belt_travel(physics) == pytest.approx(0.3 * 2.5, rel=0.02)
+    assert env.task.arena.progress_offset(physics) == pytest.approx(0.3 * 2.5, rel=0.02)
 
 
 @pytest.mark.parametrize("arena_cls", [Floor, Treadmill])

@@ -23,4 +23,4 @@ def test_shipped_policy_is_plain_data_and_trots():
         assert np.all(action >= spec.minimum - 1e-9) and np.all(action <= spec.maximum + 1e-9)
         ts = env.step(action)
         assert not ts.last()
-    assert env.task.metrics["episode_distance"] > 0.3
+    assert env.task.metrics["distance"] > 0.3

@@ -71,11 +71,14 @@ def test_fast_path_gives_the_per_substep_trajectory():
 
 
 def test_metrics_have_the_same_keys_after_reset_and_after_a_step():
-    from laelaps_dmc.tasks import METRIC_KEYS
+    from laelaps_dmc import metrics
     env = _env()
-    assert tuple(env.task.metrics) == METRIC_KEYS
+    keys = env.task.metric_keys
+    assert keys == metrics.TASK_METRIC_KEYS + ("reward_x", "reward_y", "reward_energy")
+    assert tuple(env.task.metrics) == keys
+    assert all(metrics.describe(k).unit for k in keys)  # every key is in the schema
     env.step(env.task.nominal_action)
-    assert tuple(env.task.metrics) == METRIC_KEYS
+    assert tuple(env.task.metrics) == keys
     with pytest.raises(TypeError):
         env.task.metrics["reward"] = 1.0  # read-only
 
@@ -99,38 +102,37 @@ def test_energy_and_reward_terms_follow_their_equations():
                         task.robot.drivetrain.knee.winding_resistance] * 4)
         p_act = np.abs((tau / ratio) * (qdot * ratio)).sum(axis=1)
         p_el = ((tau / ratio / kt) ** 2 * res).sum(axis=1)
-        assert m["energy_mechanical"] == pytest.approx(energy.simpson(p_act, 0.002), rel=1e-6)
-        assert m["energy_electrical"] == pytest.approx(energy.simpson(p_el, 0.002), rel=1e-6)
-        assert m["energy_total"] == pytest.approx(m["energy_mechanical"] + m["energy_electrical"])
-        total += m["energy_total"]
-        assert m["episode_energy_total"] == pytest.approx(total)
+        assert m["step_energy_mechanical"] == pytest.approx(energy.simpson(p_act, 0.002), rel=1e-6)
+        assert m["step_energy_electrical"] == pytest.approx(energy.simpson(p_el, 0.002), rel=1e-6)
+        assert m["step_energy_total"] == pytest.approx(m["step_energy_mechanical"] + m["step_energy_electrical"])
+        total += m["step_energy_total"]
+        assert m["energy_total"] == pytest.approx(total)
         dx_ep = x - x_start
-        assert m["episode_distance"] == pytest.approx(dx_ep)
+        assert m["distance"] == pytest.approx(dx_ep)
         assert m["reward_x"] == pytest.approx(35 * abs(x - x_prev))
         assert m["reward_y"] == pytest.approx(-15 * (abs(y) - abs(y_prev)))
-        assert m["reward_energy"] == pytest.approx(-3e-4 * m["energy_total"] / (max(dx_ep, 0) + 0.05))
+        assert m["reward_energy"] == pytest.approx(-3e-4 * m["step_energy_total"] / (max(dx_ep, 0) + 0.05))
         assert ts.reward == pytest.approx(m["reward_x"] + m["reward_y"] + m["reward_energy"])
         assert m["cost_of_transport"] == pytest.approx(total / (40.0 * 9.81 * dx_ep), rel=1e-3)
     # The torques really were saturated at the drivetrain limits and never beyond.
     assert np.all(np.abs(tau[:, 0::2]) <= 70.21 + 1e-9) and np.all(np.abs(tau[:, 1::2]) <= 109.76 + 1e-9)
 
 
-@pytest.mark.parametrize("task_name,term", [("trot", "none"), ("trot_mech_energy", "mechanical"),
-                                            ("trot_joint_accel", "joint_accel")])
-def test_reward_variants(task_name, term):
+@pytest.mark.parametrize("task_name,channel", [("trot", None), ("trot_mech_energy", "reward_energy"),
+                                               ("trot_joint_accel", "reward_joint_accel")])
+def test_reward_variants(task_name, channel):
     env = _env(task_name)
     ts = env.step(env.task.nominal_action)
     m = env.task.metrics
-    if term == "none":
-        assert m["reward_energy"] == 0.0
-    elif term == "mechanical":
-        assert m["reward_energy"] == pytest.approx(
-            -3e-4 * m["energy_mechanical"] / (max(m["episode_distance"], 0) + 0.05))
+    if channel is None:
+        assert not any(k.startswith("reward_") and k not in ("reward_x", "reward_y") for k in m)
+    elif channel == "reward_energy":
+        assert m[channel] == pytest.approx(-3e-4 * m["step_energy_mechanical"] / (max(m["distance"], 0) + 0.05))
     else:
         _, qdot = env.task.last_step_samples
         integral = np.sum((np.diff(qdot, axis=0) / 0.002) ** 2) * 0.002
-        assert m["reward_energy"] == pytest.approx(-2.5e-7 * integral) and integral > 0
-    assert ts.reward == pytest.approx(m["reward_x"] + m["reward_y"] + m["reward_energy"])
+        assert m[channel] == pytest.approx(-2.5e-7 * integral) and integral > 0
+    assert ts.reward == pytest.approx(m["reward_x"] + m["reward_y"] + (m[channel] if channel else 0.0))
 
 
 def test_nominal_action_trots_forward_on_the_floor():
@@ -138,8 +140,8 @@ def test_nominal_action_trots_forward_on_the_floor():
     for _ in range(20):  # 10 s
         ts = env.step(env.task.nominal_action)
         assert not ts.last()
-        assert env.task.metrics["ik_clipped"] == 0
-    assert env.task.metrics["episode_distance"] >= 1.0
+        assert env.task.metrics["step_ik_clipped"] == 0
+    assert env.task.metrics["distance"] >= 1.0
     assert 0.5 < env.task.metrics["cost_of_transport"] < 10
 
 
@@ -148,12 +150,12 @@ def test_nominal_action_stays_on_the_treadmill():
     for _ in range(20):
         ts = env.step(env.task.nominal_action)
         assert not ts.last()
-    assert env.task.arena.robot_on_track(env.physics, env.physics.bind(env.task.robot.trunk).xpos[:2])
+    assert env.task.arena.on_track(env.physics, env.physics.bind(env.task.robot.trunk).xpos[:2])
     # Progress counts relative to the belt: the belt's travel plus the trunk's displacement.
-    belt = env.task.arena.belt_travel(env.physics)
+    belt = env.task.arena.progress_offset(env.physics)
     assert belt == pytest.approx(0.15 * 10, rel=0.02)
     trunk_dx = env.physics.bind(env.task.robot.trunk).xpos[0]
-    assert env.task.metrics["episode_distance"] == pytest.approx(belt + trunk_dx, abs=0.01)
+    assert env.task.metrics["distance"] == pytest.approx(belt + trunk_dx, abs=0.01)
 
 
 def test_bad_and_out_of_range_actions():
@@ -220,7 +222,7 @@ def test_suite_names():
         suite.load("laelaps", "gallop")
     with pytest.raises(ValueError, match="valid domains"):
         suite.load("cheetah", "trot_energy")
-    with pytest.raises(ValueError, match="bad task_kwargs"):
+    with pytest.raises(ValueError, match="unknown task arguments.*no_such_argument.*valid: .*w_en"):
         suite.load("laelaps", "trot", task_kwargs={"no_such_argument": 1})
     with pytest.raises(ValueError, match="multiple of"):
         suite.load("laelaps", "trot", task_kwargs={"control_timestep": 0.4999})
@@ -237,3 +239,46 @@ def test_viewer_runtime_drives_the_environment_without_a_display():
     assert times[-1] > times[1] > 0.4  # one 0.5 s agent step per frame budget
     assert rt._error_logger.errors_found is False  # pylint: disable=protected-access
     mujoco.mj_forward(env.physics.model.ptr, env.physics.data.ptr)  # what the paused viewer does
+
+
+def test_cost_of_transport_is_never_nan():
+    """Before any progress, and when the robot walks backward, the CoT metric reads the documented -1.0."""
+    from laelaps_dmc.metrics import COT_UNDEFINED
+    env = _env("trot", task_kwargs={"dir_leg": 1})  # the planner walks the toes backward
+    assert env.task.metrics["cost_of_transport"] == COT_UNDEFINED
+    for _ in range(4):
+        env.step(env.task.nominal_action)
+    assert env.task.metrics["distance"] < 0
+    assert env.task.metrics["cost_of_transport"] == COT_UNDEFINED
+    assert all(np.isfinite(v) for v in env.task.metrics.values())
+
+
+@pytest.mark.parametrize("speed,message", [(50.0, r"belt_speed=50.0 must be a number in \[0, 2\]"),
+                                           (-0.1, r"belt_speed=-0.1 must be a number in \[0, 2\]"),
+                                           ("fast", r"belt_speed='fast' must be a number")])
+def test_treadmill_speed_is_bounded_and_validated(speed, message):
+    with pytest.raises(ValueError, match=message):
+        suite.load("laelaps", "treadmill_trot_energy", task_kwargs={"belt_speed": speed})
+
+
+def test_fast_belt_wraps_at_every_tick_and_stays_under_the_robot():
+    env = _env("treadmill_trot_energy", task_kwargs={"belt_speed": 2.0})
+    belt = env.physics.bind(env.task.arena.belt_joint)
+    lowest = []
+    env.add_tick_callback(lambda physics: lowest.append(float(physics.bind(env.task.arena.belt_joint).qpos[0])))
+    env.step(env.task.nominal_action)
+    # 1 m of belt each 0.5 s step: without a wrap at every tick it would run 1 m past the wrap point.
+    assert min(lowest) > -1.0 - 2.0 * 0.002 - 1e-9 and belt.qpos[0] > -1.0
+    assert env.task.arena.progress_offset(env.physics) == pytest.approx(1.0, rel=0.02)
+
+
+def test_a_failing_step_earns_no_progress_reward():
+    """Thrown off a fast treadmill, the robot must not collect the belt's travel as progress."""
+    env = _env("treadmill_trot_energy", task_kwargs={"belt_speed": 2.0})
+    for _ in range(20):
+        ts = env.step(env.task.nominal_action)
+        if ts.last():
+            break
+    m = env.task.metrics
+    assert ts.last() and m["fallen"] == 1.0 and ts.discount == 0.0
+    assert m["reward_x"] == 0.0 and ts.reward < 5.0

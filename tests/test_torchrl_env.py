@@ -35,7 +35,7 @@ def test_check_env_specs_on_every_task(task):
     check_env_specs(env)
     obs_spec = env.observation_spec
     assert obs_spec["observation"].shape == (90,) and obs_spec["observation"].dtype == torch.float32
-    assert set(obs_spec[METRICS_KEY].keys()) >= {"energy_total", "episode_distance", "cost_of_transport", "success"}
+    assert set(obs_spec[METRICS_KEY].keys()) >= {"energy_total", "distance", "cost_of_transport", "success"}
     assert not any(k in obs_spec.keys() for k in IMU_KEYS)  # concatenated into "observation"
     assert torch.all(env.action_spec.space.low == -1) and torch.all(env.action_spec.space.high == 1)
     env.close()

@@ -1,0 +1,294 @@
+"""Typed configuration: frozen dataclasses with one documented field per setting, serialised as plain JSON.
+
+  * `TaskConfig`    - the task: reward and weights, rates, gait, PV gains, goal and termination (suite task_kwargs);
+  * `LearnerConfig` - the learner's hyper-parameters (SAC, the paper's settings by default);
+  * `RunConfig`     - one training run: task, seed, budget, workers, evaluation, checkpoints, device, and the other
+                      two configurations.
+
+`config.json` of a training run is `RunConfig.to_dict()`; `--resume` compares the saved and the requested
+configuration field by field (`differences`). CLI flags map onto these fields in one place (`laelaps_dmc.train`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Any, Dict, List, Mapping, Optional, Tuple
+
+from laelaps_dmc import rewards, scene
+from laelaps_dmc.controller import DEFAULT_KP, DEFAULT_KV
+from laelaps_dmc.planner import TrotPlanner
+
+#: Version of the config.json layout (1: the flat dict written before the typed configurations).
+CONFIG_VERSION = 2
+
+
+def _finite_positive(owner: str, name: str, value) -> None:
+    if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value) or value <= 0:
+        raise ValueError(f"{owner}.{name}={value!r} must be a finite number > 0")
+
+
+def _whole_ratio(name_a: str, a: float, name_b: str, b: float) -> int:
+    ratio = a / b
+    if abs(ratio - round(ratio)) > 1e-6 or round(ratio) < 1:
+        raise ValueError(f"{name_a}={a} s must be a whole multiple of {name_b}={b} s")
+    return int(round(ratio))
+
+
+def _pair(name: str, value) -> Tuple[float, float]:
+    values = (value, value) if isinstance(value, (int, float)) else tuple(value)
+    if len(values) != 2 or not all(isinstance(v, (int, float)) and math.isfinite(v) for v in values):
+        raise ValueError(f"{name}={value!r} must be a finite number or a (hip, knee) pair")
+    return float(values[0]), float(values[1])
+
+
+@dataclasses.dataclass(frozen=True)
+class TaskConfig:
+    """Everything that defines a trotting task except the arena and the robot."""
+
+    reward: str = "energy_total"
+    """Reward variant, a name in `laelaps_dmc.rewards.REWARDS`."""
+    weights: rewards.RewardWeights = rewards.RewardWeights()
+    """Reward weights w_x, w_y, w_en, w_acc and eps (eqs. 7-9); flat keyword arguments in `from_kwargs`."""
+    gait: TrotPlanner = TrotPlanner()
+    """Planner settings T_sw, T_st [s], b [m], dir_leg (eqs. 3-5); flat keyword arguments in `from_kwargs`."""
+    goal_distance: float = 4.0
+    """Net forward distance that ends the episode as a success [m] (paper section 4: 4 m)."""
+    time_limit: float = 30.0
+    """Episode length [s]; reaching it ends the episode as a truncation (discount 1)."""
+    physics_timestep: float = dataclasses.field(default_factory=scene.timestep)
+    """MuJoCo step [s]: assets/scene.xml's timestep (0.2 ms, the paper's 5 kHz)."""
+    pv_timestep: float = 0.002
+    """Period of the planner and the PV joint controllers [s] (500 Hz)."""
+    control_timestep: float = 0.5
+    """Agent step [s] (2 Hz: one action at every touchdown / liftoff, T_sw = T_st = 0.5 s)."""
+    observation_period: float = 0.05
+    """IMU sampling period of the observation history [s] (eq. 11: 10 frames over the last 0.5 s)."""
+    history: int = 10
+    """Frames in the IMU history (eq. 11)."""
+    kp: Tuple[float, float] = DEFAULT_KP
+    """PV stiffness (hip, knee) [N m/rad]."""
+    kv: Tuple[float, float] = DEFAULT_KV
+    """PV damping (hip, knee) [N m s/rad]."""
+    step_progress: bool = False
+    """Adds the gait phase t mod T_step / T_step to the observations (off in the paper)."""
+    init_yaw_noise: float = 0.02
+    """Half-width of the uniform initial yaw [rad]."""
+    fall_height: float = 0.30
+    """The episode fails when the trunk is lower than this above the local ground [m]."""
+    fall_angle: float = 0.6
+    """The episode fails when |roll| or |pitch| exceeds this [rad]."""
+
+    def __post_init__(self):
+        rewards.get(self.reward)
+        if not isinstance(self.weights, rewards.RewardWeights):
+            raise ValueError(f"TaskConfig.weights must be a RewardWeights, got {type(self.weights).__name__}")
+        if not isinstance(self.gait, TrotPlanner):
+            raise ValueError(f"TaskConfig.gait must be a TrotPlanner, got {type(self.gait).__name__}")
+        for name in ("goal_distance", "time_limit", "physics_timestep", "pv_timestep", "control_timestep",
+                     "observation_period", "fall_height", "fall_angle"):
+            _finite_positive("TaskConfig", name, getattr(self, name))
+        if not isinstance(self.init_yaw_noise, (int, float)) or not math.isfinite(self.init_yaw_noise) \
+                or self.init_yaw_noise < 0:
+            raise ValueError(f"TaskConfig.init_yaw_noise={self.init_yaw_noise!r} must be a finite angle >= 0 rad")
+        if isinstance(self.history, bool) or int(self.history) != self.history or self.history < 1:
+            raise ValueError(f"TaskConfig.history={self.history!r} must be a positive integer number of frames")
+        object.__setattr__(self, "kp", _pair("kp", self.kp))
+        object.__setattr__(self, "kv", _pair("kv", self.kv))
+        object.__setattr__(self, "history", int(self.history))
+        if self.observation_substeps % self.substeps_per_tick:
+            raise ValueError(f"observation_period={self.observation_period} s must be a multiple of "
+                             f"pv_timestep={self.pv_timestep} s so samples fall on control ticks")
+        if self.ticks_per_step % 2:
+            raise ValueError(f"control_timestep / pv_timestep = {self.ticks_per_step} must be even for "
+                             "Simpson's 1/3 rule over the agent step")
+
+    # --- derived rates ---------------------------------------------------------------------------------------------
+    @property
+    def substeps_per_tick(self) -> int:
+        """Physics steps per PV tick (10)."""
+        return _whole_ratio("pv_timestep", self.pv_timestep, "physics_timestep", self.physics_timestep)
+
+    @property
+    def ticks_per_step(self) -> int:
+        """PV ticks per agent step (250)."""
+        return _whole_ratio("control_timestep", self.control_timestep, "pv_timestep", self.pv_timestep)
+
+    @property
+    def observation_substeps(self) -> int:
+        """Physics steps between IMU samples (250)."""
+        return _whole_ratio("observation_period", self.observation_period, "physics_timestep",
+                            self.physics_timestep)
+
+    # --- construction from flat keyword arguments (suite.load task_kwargs) -------------------------------------------
+    @classmethod
+    def from_kwargs(cls, **kwargs) -> "TaskConfig":
+        """A config from flat names: the fields, plus w_x/w_y/w_en/w_acc/eps and T_sw/T_st/b/dir_leg.
+
+        Raises ValueError naming an unknown argument and listing the valid ones.
+        """
+        weight_names = [f.name for f in dataclasses.fields(rewards.RewardWeights)]
+        gait_names = [f.name for f in dataclasses.fields(TrotPlanner)]
+        own = [f.name for f in dataclasses.fields(cls) if f.name not in ("weights", "gait")]
+        unknown = sorted(set(kwargs) - set(weight_names) - set(gait_names) - set(own))
+        if unknown:
+            raise ValueError(f"unknown task arguments {unknown}; valid: {sorted(own + weight_names + gait_names)}")
+        weights = rewards.RewardWeights(**{k: kwargs.pop(k) for k in weight_names if k in kwargs})
+        gait = TrotPlanner(**{k: kwargs.pop(k) for k in gait_names if k in kwargs})
+        return cls(weights=weights, gait=gait, **kwargs)
+
+    def to_kwargs(self) -> Dict[str, Any]:
+        """The flat keyword arguments that `from_kwargs` turns back into this config."""
+        out = {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if f.name not in ("weights", "gait")}
+        out.update(dataclasses.asdict(self.weights))
+        out.update(dataclasses.asdict(self.gait))
+        out["kp"], out["kv"] = list(self.kp), list(self.kv)
+        return out
+
+
+@dataclasses.dataclass(frozen=True)
+class LearnerConfig:
+    """The learner's hyper-parameters (SAC; paper section 3 and Stable Baselines 3's defaults, BUILD_NOTES.md)."""
+
+    algo: str = "sac"
+    """Learning algorithm (`laelaps_dmc.learners.LEARNERS`)."""
+    buffer_size: int = 100_000
+    """Replay buffer capacity [transitions] (paper)."""
+    batch_size: int = 256
+    """Minibatch size (paper)."""
+    lr: float = 3e-4
+    """Adam learning rate of actor, critics and entropy coefficient (paper)."""
+    gamma: float = 0.99
+    """Discount (SB3 default)."""
+    tau: float = 0.005
+    """Soft target update coefficient (SB3 default)."""
+    learning_starts: int = 100
+    """Uniformly random steps before learning starts (SB3 default)."""
+    utd_ratio: float = 1.0
+    """Gradient steps per environment step (SB3: train_freq=1, gradient_steps=1)."""
+    alpha_init: float = 1.0
+    """Initial entropy coefficient (SB3 'auto' starts at 1.0)."""
+    target_entropy: float = -12.0
+    """Target entropy of the automatic entropy tuning (SB3: -dim(action))."""
+    hidden_sizes: Tuple[int, ...] = (256, 256)
+    """Hidden layer sizes of actor and critics (SB3 default)."""
+    activation: str = "relu"
+    """Hidden activation: relu, tanh or elu (SB3 default ReLU)."""
+
+    def __post_init__(self):
+        object.__setattr__(self, "hidden_sizes", tuple(int(h) for h in self.hidden_sizes))
+        if not self.hidden_sizes or min(self.hidden_sizes) < 1:
+            raise ValueError(f"hidden_sizes={list(self.hidden_sizes)} must be positive integers")
+        if self.batch_size > self.buffer_size:
+            raise ValueError(f"batch_size={self.batch_size} exceeds buffer_size={self.buffer_size}")
+        for name, low, high in (("gamma", 0.0, 1.0), ("tau", 0.0, 1.0)):
+            value = getattr(self, name)
+            if not low <= value <= high:
+                raise ValueError(f"{name}={value!r} must lie in [{low}, {high}]")
+
+
+@dataclasses.dataclass(frozen=True)
+class RunConfig:
+    """One training run."""
+
+    task: str = "trot_energy"
+    """Suite task name (`laelaps_dmc.suite`)."""
+    seed: int = 0
+    """Seed of torch, numpy, python and the environments."""
+    total_steps: int = 20_000
+    """Agent steps to train for, all workers together (one step is 0.5 s of simulated time)."""
+    logdir: str = ""
+    """Output directory (default runs/<task>_<algo>_seed<seed>)."""
+    num_workers: int = 1
+    """Environment processes feeding the one learner (> 1: MultiSyncCollector)."""
+    frames_per_batch: int = 10
+    """Environment steps per collector batch; its gradient steps follow it. A multiple of num_workers."""
+    eval_every: int = 2000
+    """Deterministic evaluation every this many steps (and at the end); 0 disables the periodic ones."""
+    eval_episodes: int = 2
+    """Episodes per evaluation."""
+    checkpoint_every: int = 2000
+    """checkpoint.pt and policy.pt every this many steps (and at the end)."""
+    device: str = "cpu"
+    """Torch device of the learner and the policy; the physics always runs on the CPU."""
+    torch_threads: int = 0
+    """torch.set_num_threads of the learner process (0: torch's default)."""
+    progress: bool = True
+    """Show the tqdm progress bar."""
+    task_kwargs: Mapping[str, Any] = dataclasses.field(default_factory=dict)
+    """suite.load task_kwargs (TaskConfig fields, robot and arena arguments)."""
+    environment_kwargs: Mapping[str, Any] = dataclasses.field(default_factory=dict)
+    """suite.load environment_kwargs."""
+    learner: LearnerConfig = LearnerConfig()
+    """The learner's hyper-parameters."""
+
+    def __post_init__(self):
+        for name in ("total_steps", "num_workers", "frames_per_batch", "eval_episodes", "checkpoint_every"):
+            if int(getattr(self, name)) < 1:
+                raise ValueError(f"{name}={getattr(self, name)!r} must be an integer >= 1")
+        if self.frames_per_batch % self.num_workers:
+            raise ValueError(f"frames_per_batch={self.frames_per_batch} must be a multiple of "
+                             f"num_workers={self.num_workers}")
+        object.__setattr__(self, "task_kwargs", dict(self.task_kwargs))
+        object.__setattr__(self, "environment_kwargs", dict(self.environment_kwargs))
+        if not self.logdir:
+            object.__setattr__(self, "logdir", f"runs/{self.task}_{self.learner.algo}_seed{self.seed}")
+
+    # --- serialisation --------------------------------------------------------------------------------------------
+    def to_dict(self) -> Dict[str, Any]:
+        """Plain JSON data: {"config_version", run fields..., "learner": {...}}."""
+        out = {f.name: _plain(getattr(self, f.name)) for f in dataclasses.fields(self) if f.name != "learner"}
+        out["learner"] = {f.name: _plain(getattr(self.learner, f.name)) for f in dataclasses.fields(self.learner)}
+        out["config_version"] = CONFIG_VERSION
+        return out
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> "RunConfig":
+        """The inverse of `to_dict`; also reads the flat config.json of version 1 (before the typed configs)."""
+        data = dict(data)
+        version = int(data.pop("config_version", 1))
+        if version > CONFIG_VERSION:
+            raise ValueError(f"config version {version} is newer than this laelaps_dmc ({CONFIG_VERSION})")
+        learner_names = {f.name for f in dataclasses.fields(LearnerConfig)}
+        run_names = {f.name for f in dataclasses.fields(cls)} - {"learner"}
+        learner = dict(data.pop("learner", {})) if version >= 2 else {}
+        if version == 1:  # flat: learner fields beside the run fields
+            learner.update({k: data[k] for k in learner_names if k in data})
+        return cls(learner=LearnerConfig(**{k: v for k, v in learner.items() if k in learner_names}),
+                   **{k: v for k, v in data.items() if k in run_names})
+
+    def replace(self, **changes) -> "RunConfig":
+        learner_changes = {k: changes.pop(k) for k in list(changes) if k in LEARNER_FIELDS}
+        learner = dataclasses.replace(self.learner, **learner_changes) if learner_changes else self.learner
+        return dataclasses.replace(self, learner=learner, **changes)
+
+
+LEARNER_FIELDS = tuple(f.name for f in dataclasses.fields(LearnerConfig))
+RUN_FIELDS = tuple(f.name for f in dataclasses.fields(RunConfig) if f.name != "learner")
+#: Fields that define what a run learns: on --resume a different value is an error (the rest may change).
+IDENTITY_FIELDS = ("task", "seed", "task_kwargs", "environment_kwargs") + LEARNER_FIELDS
+
+
+def _plain(value):
+    if isinstance(value, tuple):
+        return list(value)
+    if isinstance(value, Mapping):
+        return {k: _plain(v) for k, v in value.items()}
+    return value
+
+
+def flat_fields(config: RunConfig) -> Dict[str, Any]:
+    """Run and learner fields in one flat dict of plain values (the names of the train flags)."""
+    out = {k: _plain(getattr(config, k)) for k in RUN_FIELDS}
+    out.update({k: _plain(getattr(config.learner, k)) for k in LEARNER_FIELDS})
+    return out
+
+
+def differences(saved: RunConfig, requested: RunConfig, fields=None) -> List[Tuple[str, Any, Any]]:
+    """(field, saved value, requested value) for each of `fields` (default: all) that differs."""
+    a, b = flat_fields(saved), flat_fields(requested)
+    return [(k, a[k], b[k]) for k in (fields or a) if a[k] != b[k]]
+
+
+def load_run_config(data: Optional[Mapping[str, Any]]) -> Optional[RunConfig]:
+    return None if data is None else RunConfig.from_dict(data)

@@ -1,0 +1,146 @@
+"""The trot controller below the agent (paper Fig. 4), in plain numpy: action (eq. 10) -> joint torques.
+
+Per agent step the action (x0, y0, a) of each leg is constant and the planner is open-loop in time, so
+`TrotController.plan` computes the joint targets of every 500 Hz tick of the step at once: the half-ellipse toe
+targets (eqs. 3-5), inverse kinematics with the workspace projection, and the joint-velocity targets. Each tick then
+only runs the PV law `pv_torque` on the measured q, qdot.
+
+Joint order is the actuator order: per leg (RF, RH, LF, LH) the hip, then the knee's transmission arm.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Optional
+
+import numpy as np
+
+from laelaps_dmc import kinematics
+from laelaps_dmc.planner import TrotPlanner
+from laelaps_dmc.robot import ACTUATOR_JOINT_TYPES, LEGS
+
+#: Action bounds per leg (x0, y0, a) [m] (eq. 10): the ellipse centre stays under the hip within +-0.10 m and
+#: between 0.58 m and 0.45 m below it; a <= 0.10 m. Toe targets beyond the IK annulus (0.444..0.598 m from the hip)
+#: are projected onto it.
+ACTION_LOWER_PER_LEG = np.array([-0.10, -0.58, 0.0])
+ACTION_UPPER_PER_LEG = np.array([0.10, -0.45, 0.10])
+ACTION_LOWER = np.tile(ACTION_LOWER_PER_LEG, 4)
+ACTION_UPPER = np.tile(ACTION_UPPER_PER_LEG, 4)
+#: The constant trotting action of `Trot.nominal_action` (x0, y0, a) per leg [m].
+NOMINAL_LEG_ACTION = np.array([-0.04, -0.52, 0.06])
+#: The stance the episode starts from (the `home` keyframe of assets/scene.xml): the planner's t = 0 targets of
+#: this action, toes 2 mm above the ground. Fixed, so that a new nominal action does not move the initial state.
+HOME_LEG_ACTION = np.array([-0.04, -0.52, 0.06])
+ACTION_NAMES = tuple(f"{leg}/{p}" for leg in LEGS for p in ("x0", "y0", "a"))
+
+#: PV gains (hip, knee) at 500 Hz: stiffness [N m / rad] and damping [N m s / rad] (BUILD_NOTES.md, the gain table).
+DEFAULT_KP = (2000.0, 2000.0)
+DEFAULT_KV = (40.0, 60.0)
+
+
+def validate_action(action, lower=ACTION_LOWER, upper=ACTION_UPPER) -> np.ndarray:
+    """Checks shape (12,) and finiteness (naming the bad entries) and clips to the eq. (10) bounds."""
+    action = np.asarray(action, dtype=float)
+    if action.shape != (12,):
+        raise ValueError(f"action has shape {action.shape}; expected (12,): (x0, y0, a) for each of {LEGS}")
+    bad = ~np.isfinite(action)
+    if bad.any():
+        entries = ", ".join(f"{ACTION_NAMES[i]}={action[i]}" for i in np.flatnonzero(bad))
+        raise ValueError(f"action has non-finite entries: {entries}")
+    return np.clip(action, lower, upper)
+
+
+def per_actuator(hip_knee) -> np.ndarray:
+    """A (hip, knee) pair spread over the 8 actuators (scalars apply to both)."""
+    pair = np.broadcast_to(np.asarray(hip_knee, float), (2,))
+    return np.array([pair[0] if jt == "hip" else pair[1] for jt in ACTUATOR_JOINT_TYPES])
+
+
+def pv_torque(q_des, qdot_des, q, qdot, kp, kv, torque_limit, out: Optional[np.ndarray] = None) -> np.ndarray:
+    """The PV joint law tau = Kp (q_des - q) + Kv (qdot_des - qdot), saturated at +-`torque_limit` [N m].
+
+    All arguments broadcast (per joint); `out` receives the result when given (no allocation at 500 Hz).
+    """
+    if out is None:
+        out = np.empty(np.broadcast(q_des, qdot_des, q, qdot, kp, kv).shape)
+    tau = np.multiply(kp, np.subtract(q_des, q), out=out)
+    tau += kv * (qdot_des - qdot)
+    # np.maximum / np.minimum: np.clip costs several microseconds on 8-vectors, 250 times per agent step.
+    np.maximum(tau, -torque_limit, out=tau)
+    np.minimum(tau, torque_limit, out=tau)
+    return tau
+
+
+@dataclasses.dataclass
+class StepTargets:
+    """Joint targets of one agent step, one row per 500 Hz tick.
+
+    Attributes:
+      q_des: (n_ticks, 8) joint angle targets [rad].
+      qdot_des: (n_ticks, 8) joint velocity targets [rad/s].
+      ik_clipped: toe targets projected onto the workspace in this step (count over ticks and legs).
+    """
+
+    q_des: np.ndarray
+    qdot_des: np.ndarray
+    ik_clipped: int
+
+
+class TrotController:
+    """Planner (eqs. 3-5), inverse kinematics and the 500 Hz PV law for the 8 actuated joints.
+
+    Args:
+      planner: the half-ellipse trot planner (T_sw, T_st, b, dir_leg).
+      kp, kv: PV stiffness [N m/rad] and damping [N m s/rad], (hip, knee) pairs or scalars.
+      torque_limit: (8,) actuator torque limits [N m] in actuator order.
+      pv_timestep: period of the PV law [s] (2 ms).
+      ticks_per_step: PV ticks per agent step (250).
+    """
+
+    def __init__(self, planner: TrotPlanner, kp, kv, torque_limit, pv_timestep: float, ticks_per_step: int):
+        kp, kv = per_actuator(kp), per_actuator(kv)
+        if not (np.all(np.isfinite(kp)) and np.all(kp > 0) and np.all(np.isfinite(kv)) and np.all(kv >= 0)):
+            raise ValueError(f"PV gains kp={kp[:2].tolist()} must be > 0 and kv={kv[:2].tolist()} >= 0 (hip, knee)")
+        self.planner = planner
+        self.kp, self.kv = kp, kv
+        self.torque_limit = np.asarray(torque_limit, float)
+        self.pv_timestep = float(pv_timestep)
+        self.ticks_per_step = int(ticks_per_step)
+        self._tau = np.zeros(8)
+
+    def home_pose(self, action=HOME_LEG_ACTION):
+        """(q_hip, q_arm, toe_y) per leg at planner time 0 for a per-leg (x0, y0, a) `action` [rad, rad, m]."""
+        x0, y0, a = np.broadcast_to(np.asarray(action, float).reshape(-1, 3), (4, 3)).T
+        toe_x, toe_y, _, _, _ = self.planner.toe_targets(0.0, x0, y0, a)
+        q_hip, q_arm, _ = kinematics.inverse(toe_x, toe_y)
+        return q_hip, q_arm, toe_y
+
+    def plan(self, tick_count: int, action) -> StepTargets:
+        """Joint targets for the `ticks_per_step` ticks starting at tick `tick_count` of the episode.
+
+        `action` is the validated (12,) action; planner time t = tick * pv_timestep [s].
+        """
+        x0, y0, a = np.asarray(action, float).reshape(4, 3).T
+        t = (tick_count + np.arange(self.ticks_per_step)) * self.pv_timestep
+        tx, ty, txd, tyd, _ = self.planner.toe_targets(t, x0, y0, a)
+        q_hip, q_arm, clipped = kinematics.inverse(tx, ty)
+        # A projected target moves radially: drop the radial part of its velocity so it cannot fight the projection.
+        if clipped.any():
+            r = np.hypot(tx, ty)
+            radial = (txd * tx + tyd * ty) / r**2
+            txd = np.where(clipped, txd - radial * tx, txd)
+            tyd = np.where(clipped, tyd - radial * ty, tyd)
+        qd_hip, qd_arm = kinematics.joint_velocities(q_hip, q_arm, txd, tyd)
+        n = self.ticks_per_step
+        q_des, qdot_des = np.zeros((n, 8)), np.zeros((n, 8))
+        q_des[:, 0::2], q_des[:, 1::2] = q_hip, q_arm
+        qdot_des[:, 0::2], qdot_des[:, 1::2] = qd_hip, qd_arm
+        return StepTargets(q_des=q_des, qdot_des=qdot_des, ik_clipped=int(clipped.sum()))
+
+    def torque(self, targets: StepTargets, tick: int, q, qdot) -> np.ndarray:
+        """The PV torque [N m] of tick `tick` of the step for measured q [rad], qdot [rad/s].
+
+        Returns an internal buffer, overwritten by the next call: copy it to keep it.
+        """
+        return pv_torque(targets.q_des[tick], targets.qdot_des[tick], q, qdot, self.kp, self.kv,
+                         self.torque_limit, out=self._tau)

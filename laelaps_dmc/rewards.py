@@ -1,0 +1,142 @@
+"""The reward variants of the paper's comparison (section 4) as small pure functions of one agent step.
+
+Each function takes a `StepRecord` (what one agent step measured) and the `RewardWeights`, and returns
+`(reward, channels)`: the reward and its named parts, which the task reports as `reward_<channel>` metrics. They
+need no MuJoCo. `REWARDS` maps a name to its function; a task picks one by name (`TaskConfig.reward`).
+
+All variants share the progress terms of eq. (8):
+    rew_x = w_x |x_now - x_prev|                    (forward progress; the paper rewards |dx|, kept as published)
+    rew_y = -w_y (|y_now| - |y_prev|)               (lateral drift)
+and differ in the third term:
+    energy_total      rew_en = -w_en E_tot / (max(dx_ep, 0) + eps)      eqs. (7), (9): the paper's reward
+    energy_mechanical rew_en = -w_en E_act / (max(dx_ep, 0) + eps)      E_act only ("similar approaches")
+    progress          none                                             eq. (8) alone: the no-energy baseline
+    joint_accel       rew_acc = -w_acc int sum_i qddot_i^2 dt          the joint-acceleration penalty of the
+                                                                       paper's refs [3], [8] (docs/sources.md)
+A step that ends in a fall (or off the track) earns no progress reward: a robot thrown off a treadmill would
+otherwise collect the belt's travel.
+
+To add a variant, write one function with this signature and add it to `REWARDS` (docs/extending.md).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Callable, Dict, Tuple
+
+
+@dataclasses.dataclass(frozen=True)
+class StepRecord:
+    """What one agent step measured, in SI units.
+
+    Attributes:
+      e_act: mechanical actuation energy E_act of the step [J] (eq. 6).
+      e_el: electrical (Joule) loss E_el of the step [J] (eq. 6).
+      joint_accel_integral: integral of sum_i qddot_i^2 over the step's 8 actuated joints [rad^2/s^3].
+      dx: forward progress of the trunk in the step, x_now - x_prev [m].
+      abs_y_prev, abs_y_now: |y| of the trunk at the step's start and end [m].
+      dx_ep: net forward progress since the episode start, x_now - x_start [m].
+      failed: the step ends in a fall or off the track.
+    """
+
+    e_act: float = 0.0
+    e_el: float = 0.0
+    joint_accel_integral: float = 0.0
+    dx: float = 0.0
+    abs_y_prev: float = 0.0
+    abs_y_now: float = 0.0
+    dx_ep: float = 0.0
+    failed: bool = False
+
+    @property
+    def e_tot(self) -> float:
+        """E_tot = E_act + E_el [J] (eq. 6)."""
+        return self.e_act + self.e_el
+
+
+@dataclasses.dataclass(frozen=True)
+class RewardWeights:
+    """The reward weights (paper section 3.2 and Table 2).
+
+    Attributes:
+      w_x: weight of the forward progress [1/m] (paper: 35).
+      w_y: weight of the lateral drift [1/m] (paper: 15).
+      w_en: weight of the energy term [m/J] (paper: 3e-4).
+      w_acc: weight of the joint-acceleration penalty [s^3/rad^2] (2.5e-7, docs/sources.md).
+      eps: keeps the energy term finite before the robot has moved, eps of eq. (7) [m] (0.05).
+    """
+
+    w_x: float = 35.0
+    w_y: float = 15.0
+    w_en: float = 3e-4
+    w_acc: float = 2.5e-7
+    eps: float = 0.05
+
+    def __post_init__(self):
+        for field in dataclasses.fields(self):
+            value = getattr(self, field.name)
+            if not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0:
+                raise ValueError(f"{field.name}={value!r} must be a finite weight >= 0")
+        if self.eps <= 0:
+            raise ValueError(f"eps={self.eps!r} must be > 0 m (it divides the energy term of eq. 7)")
+
+
+RewardFn = Callable[[StepRecord, RewardWeights], Tuple[float, Dict[str, float]]]
+
+
+def progress_terms(step: StepRecord, w: RewardWeights) -> Dict[str, float]:
+    """Eq. (8): {"x": rew_x, "y": rew_y}; rew_x is 0 on a step that ends in a failure."""
+    return {"x": 0.0 if step.failed else w.w_x * abs(step.dx),
+            "y": -w.w_y * (step.abs_y_now - step.abs_y_prev)}
+
+
+def energy_per_distance(energy: float, step: StepRecord, w: RewardWeights) -> float:
+    """Eq. (7): rew_en = -w_en E / (max(dx_ep, 0) + eps)."""
+    return -w.w_en * energy / (max(step.dx_ep, 0.0) + w.eps)
+
+
+def _total(channels: Dict[str, float]) -> Tuple[float, Dict[str, float]]:
+    return sum(channels.values()), channels
+
+
+def energy_total(step: StepRecord, w: RewardWeights):
+    """The paper's reward, eq. (9): rew_x + rew_y + rew_en with E_tot = E_act + E_el."""
+    return _total({**progress_terms(step, w), "energy": energy_per_distance(step.e_tot, step, w)})
+
+
+def energy_mechanical(step: StepRecord, w: RewardWeights):
+    """Eq. (9) with the mechanical energy E_act alone in the energy term."""
+    return _total({**progress_terms(step, w), "energy": energy_per_distance(step.e_act, step, w)})
+
+
+def progress(step: StepRecord, w: RewardWeights):
+    """Eq. (8) alone: the paper's baseline without an energy term."""
+    return _total(progress_terms(step, w))
+
+
+def joint_accel(step: StepRecord, w: RewardWeights):
+    """Eq. (8) plus the joint-acceleration penalty -w_acc int sum_i qddot_i^2 dt in place of the energy term."""
+    return _total({**progress_terms(step, w), "joint_accel": -w.w_acc * step.joint_accel_integral})
+
+
+#: Reward variants by name.
+REWARDS: Dict[str, RewardFn] = {
+    "energy_total": energy_total,
+    "energy_mechanical": energy_mechanical,
+    "progress": progress,
+    "joint_accel": joint_accel,
+}
+
+
+def get(name: str) -> RewardFn:
+    """The reward function called `name`; ValueError listing the valid names otherwise."""
+    try:
+        return REWARDS[name]
+    except (KeyError, TypeError):
+        raise ValueError(f"unknown reward {name!r}; valid rewards: {sorted(REWARDS)}") from None
+
+
+def channels(name: str) -> Tuple[str, ...]:
+    """The channel names of reward `name` (from one call on an all-zero step: the functions are pure)."""
+    return tuple(get(name)(StepRecord(), RewardWeights())[1])

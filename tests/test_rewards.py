@@ -1,0 +1,66 @@
+"""The reward registry: each variant on hand-made step records (no MuJoCo)."""
+
+import dataclasses
+
+import pytest
+
+from laelaps_dmc import rewards
+from laelaps_dmc.rewards import RewardWeights, StepRecord
+
+W = RewardWeights()  # the paper's weights: w_x 35, w_y 15, w_en 3e-4; w_acc 2.5e-7; eps 0.05
+STEP = StepRecord(e_act=40.0, e_el=20.0, joint_accel_integral=2.0e6, dx=0.1, abs_y_prev=0.02, abs_y_now=0.03,
+                  dx_ep=0.45)
+
+
+def test_energy_total_is_equation_9():
+    reward, ch = rewards.energy_total(STEP, W)
+    assert ch["x"] == pytest.approx(35 * 0.1)
+    assert ch["y"] == pytest.approx(-15 * (0.03 - 0.02))
+    assert ch["energy"] == pytest.approx(-3e-4 * 60.0 / (0.45 + 0.05))
+    assert reward == pytest.approx(3.5 - 0.15 - 0.036)
+
+
+def test_energy_mechanical_uses_e_act_only():
+    reward, ch = rewards.energy_mechanical(STEP, W)
+    assert ch["energy"] == pytest.approx(-3e-4 * 40.0 / 0.5)
+    assert reward == pytest.approx(ch["x"] + ch["y"] + ch["energy"])
+
+
+def test_progress_has_no_energy_term():
+    reward, ch = rewards.progress(STEP, W)
+    assert set(ch) == {"x", "y"} and reward == pytest.approx(3.5 - 0.15)
+
+
+def test_joint_accel_penalty():
+    reward, ch = rewards.joint_accel(STEP, W)
+    assert ch["joint_accel"] == pytest.approx(-2.5e-7 * 2.0e6)
+    assert reward == pytest.approx(3.5 - 0.15 - 0.5)
+
+
+def test_backward_progress_earns_abs_dx_and_energy_uses_clamped_distance():
+    """Eq. (8) rewards |dx| (kept as published); eq. (7) divides by max(dx_ep, 0) + eps."""
+    back = dataclasses.replace(STEP, dx=-0.1, dx_ep=-0.2)
+    _, ch = rewards.energy_total(back, W)
+    assert ch["x"] == pytest.approx(3.5)
+    assert ch["energy"] == pytest.approx(-3e-4 * 60.0 / 0.05)
+
+
+def test_a_failed_step_earns_no_progress():
+    thrown_off = dataclasses.replace(STEP, dx=-8.0, failed=True)  # e.g. a belt carrying the robot off a treadmill
+    for name in rewards.REWARDS:
+        _, ch = rewards.get(name)(thrown_off, W)
+        assert ch["x"] == 0.0, name
+
+
+def test_registry_names_and_channels():
+    assert set(rewards.REWARDS) == {"energy_total", "energy_mechanical", "progress", "joint_accel"}
+    assert rewards.channels("energy_total") == ("x", "y", "energy")
+    assert rewards.channels("joint_accel") == ("x", "y", "joint_accel")
+    with pytest.raises(ValueError, match="unknown reward 'none'; valid rewards: .*energy_total"):
+        rewards.get("none")
+
+
+@pytest.mark.parametrize("field,value", [("w_en", -1.0), ("w_x", float("nan")), ("eps", 0.0)])
+def test_bad_weights_are_refused(field, value):
+    with pytest.raises(ValueError, match=field):
+        RewardWeights(**{field: value})
