@@ -1,31 +1,67 @@
-"""Evaluate policies on a trotting task: the numbers and plots of the paper's section 4.
+"""Evaluate policies on a trotting task: means over seeded episodes with 95 % bootstrap intervals, and the plots of
+the paper's section 4.
 
-    python -m laelaps_dmc.evaluate --policy nominal,agents/trot_energy_sac/policy.pt --episodes 3 \
+    python -m laelaps_dmc.evaluate --policy nominal,constant:agents/tuned_gait/gait.json,agents/trot_energy_sac/policy.pt \
         --output_dir reports/trot_energy
 
-For each policy (nominal | random | a policy.pt path) it runs deterministic episodes to their end (fall, goal or time
-limit) and reports return, length, distance, Cost of Transport, E_act, E_el, success, the largest |yaw| and the final
-lateral drift; it writes `report.md`, `report.json` and `evaluation.png` with, per policy, the energy per agent step
-(paper Fig. 5), the CoM trajectory from the top and the yaw angle (Fig. 6), the chosen ellipse centres and a radii
-(Fig. 7) and the CoT of each policy (Fig. 8b).
+Policies (`--policy`, comma-separated): `nominal` (the task's constant action), `random` (uniform, seeded per
+episode), `constant:PATH.json` (the "action" of a JSON file such as `tune_gait`'s output) or a trained `policy.pt`.
+Every entry is checked before the first episode runs.
+
+Protocol: each policy runs `--episodes` (10) deterministic episodes with the seeds `--seed`, `--seed` + 1, ... (the
+seed sets the initial yaw; the default 100 keeps clear of `tune_gait`'s search seeds 0-4) to their end (fall, goal
+or time limit). `--num_workers` runs episodes in parallel processes; every episode builds its own environment from
+its seed, so the results equal the serial ones. Single episodes are chaotic (trajectories of one policy from two
+CPUs part by micrometres and then diverge), so the report gives, per metric, the mean over the episodes and a 95 %
+percentile-bootstrap interval of the mean (`laelaps_dmc.statistics`, seeded by `--bootstrap_seed`).
+
+Outputs (`--output_dir`): `report.json`, a list with one entry per policy:
+
+    {"label": unique name (the file's directory for a policy.pt), "policy": the spec, "task", "seeds",
+     "episodes": [per-episode records: return, steps, distance, cost_of_transport, energy_total, ..., max_abs_yaw,
+                  lateral_position, success, fallen, and a "trace" of per-step values for the plots],
+     "summary": {metric: {"mean": ..., "episodes": how many episodes the mean covers}},
+     "ci95": {metric: {"low": ..., "high": ...}}, "conventions": {...}}
+
+strict JSON (no NaN or Infinity). The Cost of Transport CoT = E_tot / (m g dx) is undefined when an episode's net
+forward distance dx is <= 0: that episode's `cost_of_transport` is `null` ("the robot did not move forward"), and the
+CoT mean and interval skip it (`summary.cost_of_transport.episodes` says how many episodes they cover). `report.md`
+holds the table and `evaluation.png` the energy per agent step (paper Fig. 5), the CoM trajectory from the top and
+the yaw (Fig. 6), the ellipse centres and radii a (Fig. 7) and the CoT with its interval (Fig. 8b).
 """
 
 from __future__ import annotations
 
-import argparse
 import json
+import multiprocessing
 import os
 import sys
 from typing import Dict, List, Optional, Sequence
 
-import numpy as np
-
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-from laelaps_dmc import suite  # noqa: E402
+import numpy as np  # noqa: E402
+from absl import flags  # noqa: E402
+
+from laelaps_dmc import cli, metrics, statistics, suite  # noqa: E402
+from laelaps_dmc import policy as policy_lib  # noqa: E402
 from laelaps_dmc.robot import LEGS, quat_to_rpy  # noqa: E402
-from laelaps_dmc.policy import make_policy  # noqa: E402
 from laelaps_dmc.rollout import rollout  # noqa: E402
+
+#: Per-episode metrics that get a mean and an interval (success / fallen: the rates).
+SUMMARY_KEYS = metrics.EPISODE_KEYS
+CONVENTIONS = {
+    "cost_of_transport": "E_tot / (m g distance); null where the robot did not move forward (distance <= 0 m), "
+                         "where the CoT is undefined; CoT means and intervals skip those episodes",
+    "summary": "mean over the episodes; 'episodes' counts the episodes the mean covers",
+    "ci95": "95 % percentile-bootstrap interval of the mean over the episodes (seeded, deterministic)",
+    "success": "the episode reached the task's goal distance; its mean is the success rate",
+    "fallen": "the episode ended in a fall or off the track; its mean is the fall rate",
+    "units": "SI: m, m/s, J, rad; CoT and return dimensionless",
+}
+
+
+# ---------------------------------------------------------------------------------------------------- episodes
 
 
 def _free_joint_qposadr(physics) -> int:
@@ -34,51 +70,117 @@ def _free_joint_qposadr(physics) -> int:
     return int(model.jnt_qposadr[free[0]])
 
 
-def evaluate_episode(env, policy) -> Dict:
-    """Runs one episode to its end and returns its summary and per-step traces (plain Python data)."""
-    result = rollout(env, policy, seconds=None)
+def episode_trace(env, result) -> Dict:
+    """Per-step values for the plots: time [s], trunk (x, y) [m], yaw [rad], actions [m], step energies [J]."""
     adr = _free_joint_qposadr(env.physics)
-    trunk_xy = result.qpos[:, adr:adr + 2]
-    yaw = quat_to_rpy(result.qpos[:, adr + 3:adr + 7])[:, 2]
-    last = result.metrics[-1]
     return {
-        "return": float(np.sum(result.rewards)),
-        "steps": int(len(result.rewards)),
-        "distance": float(last["episode_distance"]),
-        "cost_of_transport": float(last["cost_of_transport"]),
-        "energy_total": float(last["episode_energy_total"]),
-        "energy_mechanical": float(last["episode_energy_mechanical"]),
-        "energy_electrical": float(last["episode_energy_electrical"]),
-        "success": bool(last["success"]),
-        "fallen": bool(last["fallen"]),
-        "max_abs_yaw": float(np.max(np.abs(yaw))),
-        "final_lateral": float(last["lateral_position"]),
-        "trace": {
-            "time": result.times.tolist(),
-            "trunk_xy": trunk_xy.tolist(),
-            "yaw": yaw.tolist(),
-            "actions": result.actions.tolist(),
-            "energy_mechanical": [m["energy_mechanical"] for m in result.metrics],
-            "energy_electrical": [m["energy_electrical"] for m in result.metrics],
-        },
+        "time": result.times.tolist(),
+        "trunk_xy": result.qpos[:, adr:adr + 2].tolist(),
+        "yaw": quat_to_rpy(result.qpos[:, adr + 3:adr + 7])[:, 2].tolist(),
+        "actions": result.actions.tolist(),
+        "energy_mechanical": [float(m["step_energy_mechanical"]) for m in result.metrics],
+        "energy_electrical": [float(m["step_energy_electrical"]) for m in result.metrics],
     }
 
 
-def evaluate(task: str, policy_spec, episodes: int = 3, seed: int = 0, task_kwargs: Optional[dict] = None) -> Dict:
-    """Evaluates one policy over `episodes` seeded episodes (seeds seed, seed + 1, ...)."""
-    if episodes < 1:
-        raise ValueError(f"episodes={episodes} must be >= 1")
-    runs = []
-    for i in range(episodes):
-        env = suite.load("laelaps", task, task_kwargs={"random": seed + i, **(task_kwargs or {})})
-        policy = make_policy(policy_spec, env, seed=seed + i)
-        runs.append(evaluate_episode(env, policy))
-    keys = ("return", "steps", "distance", "cost_of_transport", "energy_total", "energy_mechanical",
-            "energy_electrical", "max_abs_yaw", "final_lateral")
-    summary = {k: float(np.nanmean([r[k] for r in runs])) for k in keys}
-    summary["success_rate"] = float(np.mean([r["success"] for r in runs]))
-    summary["fall_rate"] = float(np.mean([r["fallen"] for r in runs]))
-    return {"policy": str(policy_spec), "task": task, "episodes": runs, "summary": summary}
+def run_episode(task: str, policy_spec, seed: int, task_kwargs: Optional[dict] = None) -> Dict:
+    """One deterministic episode of `task` with seed `seed`, run to its end: the episode record and its trace."""
+    env = suite.load("laelaps", task, task_kwargs={"random": int(seed), **(task_kwargs or {})})
+    policy = policy_lib.make_policy(policy_spec, env, seed=int(seed))
+    result = rollout(env, policy, seconds=None)
+    record = metrics.episode_record(env.task.metrics, float(np.sum(result.rewards)), len(result.rewards))
+    return {"seed": int(seed), **record, "trace": episode_trace(env, result)}
+
+
+def _run_episode_job(job):
+    return run_episode(*job)
+
+
+def run_episodes(jobs: List[tuple], num_workers: int = 1) -> List[Dict]:
+    """`run_episode(*job)` for every job, in order; `num_workers` > 1 uses that many spawned processes."""
+    if num_workers <= 1 or len(jobs) <= 1:
+        return [_run_episode_job(job) for job in jobs]
+    with multiprocessing.get_context("spawn").Pool(min(num_workers, len(jobs))) as pool:
+        return pool.map(_run_episode_job, jobs, chunksize=1)
+
+
+# ----------------------------------------------------------------------------------------------------- summary
+
+
+def summarise(episodes: List[Dict], confidence: float = 0.95, resamples: int = statistics.DEFAULT_RESAMPLES,
+              seed: int = 0) -> tuple:
+    """(summary, ci) over the episode records: per metric the mean and episode count, and the bootstrap interval.
+
+    Undefined values (a None CoT) are left out of that metric's mean and interval.
+    """
+    summary, ci = {}, {}
+    for key in SUMMARY_KEYS:
+        stats = statistics.mean_interval([e[key] for e in episodes], confidence, resamples, seed)
+        summary[key] = {"mean": stats["mean"], "episodes": stats["n"]}
+        ci[key] = {"low": stats["low"], "high": stats["high"]}
+    return summary, ci
+
+
+def _label_parts(spec: str) -> tuple:
+    """(prefix, path parts) of a policy file spec: `runs/a/policy.pt` -> ("", ["runs", "a"]),
+    `constant:agents/g/gait.json` -> ("constant:", ["agents", "g", "gait"])."""
+    prefix = policy_lib.CONSTANT_PREFIX if spec.startswith(policy_lib.CONSTANT_PREFIX) else ""
+    parts = [p for p in os.path.normpath(spec[len(prefix):]).split(os.sep) if p not in ("", ".")]
+    if len(parts) > 1 and parts[-1] == "policy.pt":
+        parts = parts[:-1]  # a run directory holds one policy.pt: its name says which run
+    elif parts:
+        parts[-1] = os.path.splitext(parts[-1])[0]
+    return prefix, parts
+
+
+def policy_labels(specs: Sequence[str]) -> List[str]:
+    """Unique, readable labels: `nominal`, `random`; a policy.pt by its directory (`runs/a/policy.pt` -> `a`); a
+    constant-action file by directory and stem (`constant:tuned_gait/gait`). Parent directories are added while two
+    different files share a label; a spec given twice gets `#2`, `#3`, ...."""
+    specs = [str(s) for s in specs]
+    files = {s: _label_parts(s) for s in specs if s not in policy_lib.NAMED_POLICIES}
+    depth = {s: 2 if prefix else 1 for s, (prefix, _) in files.items()}
+
+    def label(s):
+        if s not in files:
+            return s
+        prefix, parts = files[s]
+        return prefix + "/".join(parts[-depth[s]:])
+
+    while True:
+        labels = {s: label(s) for s in specs}
+        grow = [s for s in files if depth[s] < len(files[s][1]) and
+                any(t != s and labels[t] == labels[s] for t in specs)]
+        if not grow:
+            break
+        for s in grow:
+            depth[s] += 1
+    out, seen = [], {}
+    for s in specs:
+        seen[labels[s]] = seen.get(labels[s], 0) + 1
+        out.append(labels[s] if seen[labels[s]] == 1 else f"{labels[s]}#{seen[labels[s]]}")
+    return out
+
+
+def evaluate(task: str, policy_spec, episodes: int = 10, seed: int = 100, task_kwargs: Optional[dict] = None,
+             num_workers: int = 1, resamples: int = statistics.DEFAULT_RESAMPLES, bootstrap_seed: int = 0,
+             label: Optional[str] = None) -> Dict:
+    """Evaluates one policy over `episodes` seeded episodes (seeds seed, seed + 1, ...): one report entry."""
+    if int(episodes) != episodes or episodes < 1:
+        raise ValueError(f"episodes={episodes!r} must be an integer >= 1")
+    seeds = list(range(int(seed), int(seed) + int(episodes)))
+    runs = run_episodes([(task, policy_spec, s, task_kwargs) for s in seeds], num_workers)
+    summary, ci = summarise(runs, 0.95, resamples, bootstrap_seed)
+    return {"label": label or str(policy_spec), "policy": str(policy_spec), "task": task, "seeds": seeds,
+            "episodes": runs, "summary": summary, "ci95": ci, "conventions": CONVENTIONS}
+
+
+def report_json(results: List[Dict]) -> str:
+    """The report as strict JSON: raises ValueError if a NaN or an infinity slipped in."""
+    return json.dumps(results, allow_nan=False, indent=1)
+
+
+# ------------------------------------------------------------------------------------------------------- plots
 
 
 def plot(results: List[Dict], path: str, action_low=None, action_high=None):
@@ -93,12 +195,14 @@ def plot(results: List[Dict], path: str, action_low=None, action_high=None):
         c = colours[i % len(colours)]
         tr = res["episodes"][0]["trace"]
         t = np.asarray(tr["time"])
-        label = os.path.basename(res["policy"])
+        label = res["label"]
         ax_en.plot(t[1:], tr["energy_mechanical"], color=c, ls="-", label=f"{label}: E_act")
         ax_en.plot(t[1:], tr["energy_electrical"], color=c, ls="--", label=f"{label}: E_el")
-        xy = np.asarray(tr["trunk_xy"])
-        ax_xy.plot(xy[:, 0], xy[:, 1], color=c, label=label)
-        ax_yaw.plot(t, tr["yaw"], color=c, label=label)
+        for j, ep in enumerate(res["episodes"]):
+            xy = np.asarray(ep["trace"]["trunk_xy"])
+            ax_xy.plot(xy[:, 0], xy[:, 1], color=c, alpha=1.0 if j == 0 else 0.3, label=label if j == 0 else None)
+            ax_yaw.plot(ep["trace"]["time"], ep["trace"]["yaw"], color=c, alpha=1.0 if j == 0 else 0.3,
+                        label=label if j == 0 else None)
         act = np.asarray(tr["actions"]).reshape(-1, 4, 3)
         for leg, marker in zip(range(4), "os^v"):
             ax_c.scatter(act[:, leg, 0], act[:, leg, 1], s=12, color=c, marker=marker,
@@ -107,17 +211,14 @@ def plot(results: List[Dict], path: str, action_low=None, action_high=None):
     if action_low is not None:
         lo, hi = np.asarray(action_low).reshape(4, 3)[0], np.asarray(action_high).reshape(4, 3)[0]
         ax_c.add_patch(plt.Rectangle((lo[0], lo[1]), hi[0] - lo[0], hi[1] - lo[1], fill=False, color="k"))
-    names = [os.path.basename(r["policy"]) for r in results]
-    ax_cot.bar(range(len(results)), [r["summary"]["cost_of_transport"] for r in results],
-               color=colours[:len(results)])
-    ax_cot.set_xticks(range(len(results)), names, rotation=15)
-    for ax, title, xl, yl in ((ax_en, "energy per agent step (Fig. 5)", "time [s]", "energy [J]"),
-                              (ax_xy, "CoM trajectory, top view (Fig. 6a)", "x [m]", "y [m]"),
-                              (ax_yaw, "body yaw (Fig. 6b)", "time [s]", "yaw [rad]"),
-                              (ax_c, "ellipse centres (x0, y0) (Fig. 7a)", "x0 [m]", "y0 [m]"),
-                              (ax_a, "ellipse radius a (Fig. 7b)", "time [s]", "a [m]"),
-                              (ax_cot, "Cost of Transport (Fig. 8b)", "", "CoT")):
-        ax.set_title(title)
+    _plot_cot(ax_cot, results, colours)
+    for ax, title, xl, yl in ((ax_en, "energy per agent step, first episode (Fig. 5)", "time [s]", "energy [J]"),
+                              (ax_xy, "CoM trajectory, top view, all episodes (Fig. 6a)", "x [m]", "y [m]"),
+                              (ax_yaw, "body yaw, all episodes (Fig. 6b)", "time [s]", "yaw [rad]"),
+                              (ax_c, "ellipse centres (x0, y0), first episode (Fig. 7a)", "x0 [m]", "y0 [m]"),
+                              (ax_a, "ellipse radius a, first episode (Fig. 7b)", "time [s]", "a [m]"),
+                              (ax_cot, "Cost of Transport, mean and 95 % interval (Fig. 8b)", "", "CoT")):
+        ax.set_title(title, fontsize=10)
         ax.set_xlabel(xl)
         ax.set_ylabel(yl)
         ax.grid(alpha=0.3)
@@ -129,57 +230,123 @@ def plot(results: List[Dict], path: str, action_low=None, action_high=None):
     plt.close(fig)
 
 
+def _plot_cot(ax, results, colours):
+    """Bars of the mean CoT with the interval; a policy with no defined CoT gets no bar and an 'n/a' tick."""
+    names, means, errs = [], [], [[], []]
+    for r in results:
+        s, ci = r["summary"]["cost_of_transport"], r["ci95"]["cost_of_transport"]
+        defined = s["mean"] is not None
+        names.append(f"{r['label']}\n({s['episodes']}/{len(r['episodes'])} ep.)" if defined else
+                     f"{r['label']}\n(n/a)")
+        means.append(s["mean"] if defined else 0.0)
+        errs[0].append(s["mean"] - ci["low"] if defined else 0.0)
+        errs[1].append(ci["high"] - s["mean"] if defined else 0.0)
+    ax.bar(range(len(results)), means, yerr=errs, capsize=4, color=colours[:len(results)])
+    ax.set_xticks(range(len(results)), names, rotation=15, fontsize=7)
+
+
+# ------------------------------------------------------------------------------------------------------ tables
+
+
+def _cell(summary, ci, key, digits=2, percent=False):
+    return statistics.format_interval({"mean": summary[key]["mean"], **ci[key]}, digits, percent)
+
+
 def markdown_table(results: List[Dict]) -> str:
-    header = ("| policy | episodes | return | steps | distance (m) | CoT | E_act (J) | E_el (J) | success | falls | "
-              "max abs yaw (rad) | final y (m) |")
+    """Means with their 95 % intervals, one row per policy."""
+    header = ("| policy | episodes | CoT (episodes) | distance (m) | speed (m/s) | reached goal | fell | "
+              "E_act (J) | E_el (J) | max abs yaw (rad) | final y (m) | return |")
     rows = [header, "|" + "---|" * 12]
     for r in results:
-        s = r["summary"]
-        rows.append(f"| {r['policy']} | {len(r['episodes'])} | {s['return']:.1f} | {s['steps']:.0f} | "
-                    f"{s['distance']:.2f} | {s['cost_of_transport']:.2f} | {s['energy_mechanical']:.0f} | "
-                    f"{s['energy_electrical']:.0f} | {s['success_rate']:.0%} | {s['fall_rate']:.0%} | "
-                    f"{s['max_abs_yaw']:.3f} | {s['final_lateral']:.3f} |")
+        s, ci = r["summary"], r["ci95"]
+        rows.append(
+            f"| {r['label']} | {len(r['episodes'])} | {_cell(s, ci, 'cost_of_transport')} "
+            f"({s['cost_of_transport']['episodes']}) | {_cell(s, ci, 'distance')} | {_cell(s, ci, 'speed', 3)} | "
+            f"{_cell(s, ci, 'success', percent=True)} | {_cell(s, ci, 'fallen', percent=True)} | "
+            f"{_cell(s, ci, 'energy_mechanical', 0)} | {_cell(s, ci, 'energy_electrical', 0)} | "
+            f"{_cell(s, ci, 'max_abs_yaw', 3)} | {_cell(s, ci, 'lateral_position', 3)} | {_cell(s, ci, 'return', 1)} |")
     return "\n".join(rows)
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="python -m laelaps_dmc.evaluate", description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--task", default="trot_energy", help="task name (%(default)s)")
-    parser.add_argument("--policy", default="nominal",
-                        help="comma-separated policies: nominal, random or policy.pt paths (%(default)s)")
-    parser.add_argument("--episodes", type=int, default=3, help="episodes per policy (%(default)s)")
-    parser.add_argument("--seed", type=int, default=0, help="first episode seed (%(default)s)")
-    parser.add_argument("--output_dir", default=None, help="write report.md, report.json, evaluation.png here")
-    return parser
+def report_markdown(results: List[Dict], task: str, command: str) -> str:
+    seeds = results[0]["seeds"]
+    return (f"# Evaluation on `{task}`\n\nReproduce with `{command}`.\n\n"
+            f"{len(seeds)} deterministic episodes per policy, seeds {seeds[0]}-{seeds[-1]}. Each cell: the mean over "
+            "the episodes [95 % percentile-bootstrap interval of the mean]. CoT is undefined (null in report.json) "
+            "for an episode in which the robot did not move forward; the CoT column says in brackets how many "
+            f"episodes its mean covers.\n\n{markdown_table(results)}\n\n![evaluation](evaluation.png)\n")
 
 
-def main(argv: Optional[Sequence[str]] = None) -> int:
-    args = build_parser().parse_args(argv)
-    try:
-        if args.task not in suite.TASKS_BY_DOMAIN[suite.DOMAIN]:
-            raise ValueError(f"unknown task {args.task!r}; valid tasks: {list(suite.TASKS_BY_DOMAIN[suite.DOMAIN])}")
-        results = [evaluate(args.task, spec.strip(), args.episodes, args.seed)
-                   for spec in args.policy.split(",") if spec.strip()]
-    except (ValueError, FileNotFoundError) as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
-    table = markdown_table(results)
-    print(table)
-    if args.output_dir:
-        os.makedirs(args.output_dir, exist_ok=True)
-        env = suite.load("laelaps", args.task)
+# --------------------------------------------------------------------------------------------------------- CLI
+
+
+def define_flags(fv: flags.FlagValues = flags.FLAGS) -> None:
+    """Defines the tool's flags on `fv` (the global FLAGS when run as a module; a fresh FlagValues in tests)."""
+    flags.DEFINE_string("task", "trot_energy", "task name (laelaps_dmc.suite)", flag_values=fv)
+    flags.DEFINE_list("policy", ["nominal"], "policies: nominal, random, constant:PATH.json or policy.pt paths",
+                      flag_values=fv)
+    flags.DEFINE_integer("episodes", 10, "seeded episodes per policy", flag_values=fv)
+    flags.DEFINE_integer("seed", 100, "seed of the first episode (episodes use seed, seed + 1, ...)", flag_values=fv)
+    flags.DEFINE_integer("num_workers", 1, "processes that run episodes in parallel (results equal the serial ones)",
+                         flag_values=fv)
+    flags.DEFINE_string("output_dir", None, "write report.md, report.json and evaluation.png here", flag_values=fv)
+    flags.DEFINE_string("task_kwargs", "{}", "JSON object of task arguments, e.g. '{\"time_limit\": 10.0}'",
+                        flag_values=fv)
+    flags.DEFINE_integer("bootstrap_resamples", statistics.DEFAULT_RESAMPLES, "bootstrap resamples per interval",
+                         flag_values=fv)
+    flags.DEFINE_integer("bootstrap_seed", 0, "seed of the bootstrap resampling", flag_values=fv)
+
+
+def check_flags(f) -> tuple:
+    """Refuses impossible values and unloadable policies before any episode runs.
+
+    Returns (specs, labels, task_kwargs, env): env is one environment of the task, for its action bounds.
+    """
+    tasks = suite.TASKS_BY_DOMAIN[suite.DOMAIN]
+    cli.check(f.task in tasks, "task", f.task, f"one of {list(tasks)}")
+    cli.check(f.episodes >= 1, "episodes", f.episodes, "an integer >= 1")
+    cli.check(f.num_workers >= 1, "num_workers", f.num_workers, "an integer >= 1")
+    cli.check(f.bootstrap_resamples >= 1, "bootstrap_resamples", f.bootstrap_resamples, "an integer >= 1")
+    cli.check(f.output_dir is None or not os.path.isfile(f.output_dir), "output_dir", f.output_dir,
+              "a directory (this is a file)")
+    specs = [s.strip() for s in f.policy]
+    cli.check(bool(specs) and all(specs), "policy", ",".join(f.policy), "comma-separated non-empty entries: nominal, "
+              f"random, {policy_lib.CONSTANT_PREFIX}PATH.json or a policy.pt path")
+    task_kwargs = cli.json_dict("task_kwargs", f.task_kwargs)
+    env = suite.load("laelaps", f.task, task_kwargs=task_kwargs)  # builds the task: bad task_kwargs fail here
+    spec = env.action_spec()
+    for s in specs:
+        try:
+            policy_lib.check_policy_spec(s, spec.minimum, spec.maximum)
+        except (ValueError, FileNotFoundError) as e:
+            raise cli.FlagError(f"--policy entry {s!r}: {e}") from None
+    return specs, policy_labels(specs), task_kwargs, env
+
+
+def run(f, command: str = "python -m laelaps_dmc.evaluate") -> int:
+    """The tool on parsed flag values `f`."""
+    specs, labels, task_kwargs, env = check_flags(f)
+    results = [evaluate(f.task, s, f.episodes, f.seed, task_kwargs, f.num_workers, f.bootstrap_resamples,
+                        f.bootstrap_seed, label=l) for s, l in zip(specs, labels)]
+    print(markdown_table(results))
+    if f.output_dir:
+        os.makedirs(f.output_dir, exist_ok=True)
+        text = report_json(results)
         spec = env.action_spec()
-        plot(results, os.path.join(args.output_dir, "evaluation.png"), spec.minimum, spec.maximum)
-        with open(os.path.join(args.output_dir, "report.json"), "w") as f:
-            json.dump(results, f)
-        command = "python -m laelaps_dmc.evaluate " + " ".join(argv if argv is not None else sys.argv[1:])
-        with open(os.path.join(args.output_dir, "report.md"), "w") as f:
-            f.write(f"# Evaluation on `{args.task}`\n\nReproduce with `{command}`.\n\n{table}\n\n"
-                    "![evaluation](evaluation.png)\n")
-        print(f"wrote {args.output_dir}/report.md, report.json, evaluation.png")
+        plot(results, os.path.join(f.output_dir, "evaluation.png"), spec.minimum, spec.maximum)
+        with open(os.path.join(f.output_dir, "report.json"), "w") as fh:
+            fh.write(text + "\n")
+        with open(os.path.join(f.output_dir, "report.md"), "w") as fh:
+            fh.write(report_markdown(results, f.task, command))
+        print(f"wrote {f.output_dir}/report.md, report.json, evaluation.png")
     return 0
 
 
+def main(argv):
+    cli.no_positional_args(argv)
+    return run(flags.FLAGS, "python -m laelaps_dmc.evaluate " + " ".join(sys.argv[1:]))
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    define_flags()
+    cli.run(main)

@@ -40,9 +40,9 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 import numpy as np  # noqa: E402
 from absl import flags  # noqa: E402
 
-from laelaps_dmc import cli, suite  # noqa: E402
+from laelaps_dmc import cli, metrics, suite  # noqa: E402
 from laelaps_dmc.robot import LEGS  # noqa: E402
-from laelaps_dmc.tasks import ACTION_LOWER_PER_LEG, ACTION_UPPER_PER_LEG  # noqa: E402
+from laelaps_dmc.controller import ACTION_LOWER_PER_LEG, ACTION_UPPER_PER_LEG  # noqa: E402
 
 #: Legs (indices into LEGS = RF, RH, LF, LH) that share one (x0, y0, a) in each search space.
 SPACES = {
@@ -107,23 +107,20 @@ def from_unit(z: np.ndarray, space: str) -> np.ndarray:
 def run_episode(task: str, action: Sequence[float], seed: int, task_kwargs: Optional[dict] = None) -> Dict:
     """One episode of `task` (seed `seed`) under the constant `action`, run to its end (goal, fall, time limit).
 
-    Returns plain data: distance [m], cost_of_transport (None when the robot did not move forward), success,
-    fallen, steps, seconds [s] of simulated time.
+    Returns plain data (`metrics.episode_record` names): distance [m], cost_of_transport (None when the robot did
+    not move forward), speed [m/s], success, fallen, steps, max_abs_yaw [rad], energy_total [J].
     """
     env = suite.load("laelaps", task, task_kwargs={"random": int(seed), **(task_kwargs or {})})
     action = np.asarray(action, float)
     timestep = env.reset()
-    steps = 0
+    steps, episode_return = 0, 0.0
     while not timestep.last():
         timestep = env.step(action)
         steps += 1
-    m = env.task.metrics
-    distance = float(m["episode_distance"])
-    cot = float(m["cost_of_transport"])
-    return {"seed": int(seed), "distance": distance,
-            "cost_of_transport": cot if np.isfinite(cot) and cot >= 0 else None,
-            "success": bool(m["success"]), "fallen": bool(m["fallen"]), "steps": steps,
-            "seconds": float(env.physics.time())}
+        episode_return += float(timestep.reward)
+    record = metrics.episode_record(env.task.metrics, episode_return, steps)
+    keep = ("distance", "cost_of_transport", "speed", "success", "fallen", "steps", "max_abs_yaw", "energy_total")
+    return {"seed": int(seed), **{k: record[k] for k in keep}}
 
 
 def _run_episode_job(job):
@@ -147,7 +144,7 @@ def summarise(action, episodes: List[Dict], goal: float, failure_cost: float) ->
         "cost_of_transport": float(np.mean(cots)) if cots else None,  # over successful episodes only
         "cost_of_transport_episodes": len(cots),
         "success": float(np.mean([e["success"] for e in episodes])),
-        "speed": float(np.mean([e["distance"] / e["seconds"] for e in episodes])),
+        "speed": float(np.mean([e["speed"] for e in episodes])),
         "episodes": episodes,
     }
 
@@ -339,7 +336,7 @@ def check_flags(f) -> None:
 
 
 def _goal_distance(task: str) -> float:
-    return float(suite.build_task(task)._goal_distance)  # pylint: disable=protected-access
+    return float(suite.build_task(task).config.goal_distance)
 
 
 def search_config(f) -> Dict:
