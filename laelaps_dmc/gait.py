@@ -1,21 +1,25 @@
 """Contact-pattern analysis: which toes touch the ground, sampled at the 500 Hz control ticks, and how trot-like it is.
 
-    python -m laelaps_dmc.gait --policy nominal --seconds 4
-    python -m laelaps_dmc.gait --policy constant:agents/tuned_gait/gait.json --seed 3
+    python -m laelaps_dmc.gait --policy nominal
+    python -m laelaps_dmc.gait --policy nominal,constant:agents/tuned_gait/gait.json --seeds 0,1,2
 
 A toe is *in contact* when any MuJoCo contact involves the toe geom (`robot.toes`) and a ground geom
 (`arena.ground_geoms`). In a trot (paper section 3.2: the diagonal pairs RF+LH and LF+RH have the same phase and
-are T_step / 2 apart) the two legs of each diagonal pair touch down and lift off together. The measure used here:
+are T_step / 2 apart) the two legs of each diagonal pair touch down and lift off together. Measures, over a window
+of samples:
 
-  * `diagonal_agreement` - the fraction of samples at which RF and LH have the same contact state AND LF and RH
-    have the same contact state (both pairs synchronous at once);
-  * `pair_agreement`     - the same fraction for each pair alone, {"RF+LH": ..., "LF+RH": ...};
-  * `lateral_support`    - the fraction of samples with both left or both right toes down and neither diagonal
+  * `pair_agreement`       - per diagonal pair {"RF+LH", "LF+RH"}, the fraction of samples at which its two toes
+    have the same contact state (both down or both up);
+  * `diagonal_agreement`   - the smaller of the two: the fraction that *each* pair reaches (the trot criterion);
+  * `both_pairs_agreement` - the fraction of samples at which both pairs agree at the same time (stricter: a
+    touchdown offset in either pair counts against it);
+  * `lateral_support`      - the fraction of samples with both left or both right toes down and neither diagonal
     pair's two toes both down: a pace-like support, which a trot does not have;
-  * `duty_factor`        - per leg, the fraction of samples in contact.
+  * `duty_factor`          - per leg, the fraction of samples in contact.
 
-Samples are taken after every control tick (`LaelapsEnvironment.add_tick_callback`), so `seconds` of simulation
-give `seconds / pv_timestep` samples (2000 in 4 s).
+The default window is t in (1, 5] s: 4 s (2000 samples) after the first 1 s gait cycle (T_step = T_sw + T_st), so
+the settling from the standing start is not counted. Samples are taken after every control tick
+(`LaelapsEnvironment.add_tick_callback`).
 """
 
 from __future__ import annotations
@@ -72,30 +76,38 @@ class ContactSampler:
         return np.array(self.states, bool).reshape(-1, len(self._toe_ids))
 
 
-def record_contacts(env, policy, seconds: float = 4.0):
-    """Runs `policy` from `env.reset()` for `seconds` [s] (or until the episode ends) and samples the toe contacts.
+#: The analysed window (start, end] [s]: 4 s after the first 1 s gait cycle.
+DEFAULT_WINDOW = (1.0, 5.0)
+
+
+def record_contacts(env, policy, seconds: Optional[float] = DEFAULT_WINDOW[1]):
+    """Runs `policy` from `env.reset()` for `seconds` [s] (None: to the episode's end) and samples the toe contacts.
 
     Returns:
-      (times [s] (n,), contacts (n, 4) bool in LEGS order, ended_early).
+      (times [s] (n,), contacts (n, 4) bool in LEGS order, episode record or None): the record
+      (`metrics.episode_record`) when the episode ended, by a fall, the goal or the time limit.
     """
-    if not (np.isfinite(seconds) and seconds > 0):
-        raise ValueError(f"seconds={seconds!r} must be a finite duration > 0 s")
+    from laelaps_dmc import metrics
+    if seconds is not None and not (np.isfinite(seconds) and seconds > 0):
+        raise ValueError(f"seconds={seconds!r} must be a finite duration > 0 s (or None: to the episode's end)")
     timestep = env.reset()
     sampler = ContactSampler(env)
     env.add_tick_callback(sampler)
-    steps = int(np.ceil(seconds / env.task.control_timestep - 1e-9))
-    ended_early = False
+    max_steps = np.inf if seconds is None else int(np.ceil(seconds / env.task.control_timestep - 1e-9))
+    steps, episode_return, record = 0, 0.0, None
     try:
-        for _ in range(steps):
+        while steps < max_steps:
             timestep = env.step(policy(timestep.observation))
+            steps += 1
+            episode_return += float(timestep.reward)
             if timestep.last():
-                ended_early = True
+                record = metrics.episode_record(env.task.metrics, episode_return, steps)
                 break
     finally:
         env.remove_tick_callback(sampler)
     times = np.array(sampler.times)
-    keep = times <= seconds + 1e-9
-    return times[keep], sampler.array[keep], ended_early
+    keep = times <= (np.inf if seconds is None else seconds + 1e-9)
+    return times[keep], sampler.array[keep], record
 
 
 def contact_pattern(contacts: np.ndarray) -> Dict:
@@ -106,34 +118,75 @@ def contact_pattern(contacts: np.ndarray) -> Dict:
     same = {name: c[:, i] == c[:, j] for name, (i, j) in DIAGONAL_PAIRS.items()}
     both_down = lambda pairs: np.any([c[:, i] & c[:, j] for i, j in pairs.values()], axis=0)
     lateral = both_down(LATERAL_PAIRS) & ~both_down(DIAGONAL_PAIRS)
+    pairs = {name: float(np.mean(s)) for name, s in same.items()}
     return {
         "samples": int(len(c)),
-        "diagonal_agreement": float(np.mean(np.logical_and.reduce(list(same.values())))),
-        "pair_agreement": {name: float(np.mean(s)) for name, s in same.items()},
+        "diagonal_agreement": min(pairs.values()),
+        "pair_agreement": pairs,
+        "both_pairs_agreement": float(np.mean(np.logical_and.reduce(list(same.values())))),
         "lateral_support": float(np.mean(lateral)),
         "duty_factor": {leg: float(np.mean(c[:, i])) for i, leg in enumerate(LEGS)},
     }
 
 
-def analyse(task: str = "trot_energy", policy_spec="nominal", seed: int = 0, seconds: float = 4.0,
-            task_kwargs: Optional[dict] = None) -> Dict:
-    """Contact pattern of `policy_spec` (see `policy.make_policy`) over the first `seconds` of episode `seed`."""
+def analyse(task: str = "trot_energy", policy_spec="nominal", seed: int = 0, window=DEFAULT_WINDOW,
+            to_end: bool = False, task_kwargs: Optional[dict] = None) -> Dict:
+    """Contact pattern of `policy_spec` (see `policy.make_policy`) in the window (start, end] [s] of episode `seed`.
+
+    `to_end` runs the episode on to its end and adds its record under "episode" (distance, CoT, success, ...).
+    Raises ValueError if the episode ends (a fall) before the window does.
+    """
     from laelaps_dmc import policy as policy_lib
     from laelaps_dmc import suite
+    start, end = (float(w) for w in window)
+    if not (0 <= start < end and np.isfinite(end)):
+        raise ValueError(f"window={tuple(window)!r} must be (start, end) [s] with 0 <= start < end")
     env = suite.load("laelaps", task, task_kwargs={"random": seed, **(task_kwargs or {})})
     policy = policy_lib.make_policy(policy_spec, env, seed=seed)
-    times, contacts, ended_early = record_contacts(env, policy, seconds)
-    return {"task": task, "policy": str(policy_spec), "seed": seed, "seconds": float(times[-1]) if len(times) else 0.0,
-            "ended_early": ended_early, **contact_pattern(contacts)}
+    times, contacts, record = record_contacts(env, policy, None if to_end else end)
+    if len(times) == 0 or times[-1] < end - 1e-9:
+        raise ValueError(f"{policy_spec} on {task}, seed {seed}: the episode ended at t = "
+                         f"{times[-1] if len(times) else 0:.2f} s, before the window ({start}, {end}] s")
+    keep = (times > start + 1e-9) & (times <= end + 1e-9)
+    result = {"task": task, "policy": str(policy_spec), "seed": seed, "window": [start, end],
+              **contact_pattern(contacts[keep])}
+    if to_end:
+        result["episode"] = record
+    return result
 
 
 def format_pattern(result: Dict) -> str:
     pairs = ", ".join(f"{k} {v:.1%}" for k, v in result["pair_agreement"].items())
     duty = ", ".join(f"{k} {v:.2f}" for k, v in result["duty_factor"].items())
-    return (f"{result['policy']} on {result['task']}, seed {result['seed']}, {result['samples']} samples over "
-            f"{result['seconds']:.2f} s{' (episode ended early)' if result['ended_early'] else ''}:\n"
-            f"  diagonal pairs share contact state: {result['diagonal_agreement']:.1%} ({pairs})\n"
-            f"  lateral-only support: {result['lateral_support']:.1%}; duty factor: {duty}")
+    start, end = result["window"]
+    return (f"{result['policy']} on {result['task']}, seed {result['seed']}, {result['samples']} samples in "
+            f"t = ({start:g}, {end:g}] s:\n"
+            f"  each diagonal pair shares contact state >= {result['diagonal_agreement']:.1%} ({pairs}); "
+            f"both at once {result['both_pairs_agreement']:.1%}\n"
+            f"  lateral-only support: {result['lateral_support']:.1%}; duty factor: {duty}" + _format_episode(result))
+
+
+def _format_episode(result: Dict) -> str:
+    ep = result.get("episode")
+    if not ep:
+        return ""
+    cot = "undefined" if ep["cost_of_transport"] is None else f"{ep['cost_of_transport']:.3f}"
+    end = "reached the goal" if ep["success"] else ("fell" if ep["fallen"] else "time limit")
+    return (f"\n  episode: {end} after {ep['steps']} steps, distance {ep['distance']:.2f} m, CoT {cot}, "
+            f"speed {ep['speed']:.3f} m/s, max |yaw| {ep['max_abs_yaw']:.3f} rad")
+
+
+def format_summary(results) -> str:
+    """One line over several seeds of one policy: the worst diagonal agreement and the episodes' outcomes."""
+    agree = [r["diagonal_agreement"] for r in results]
+    line = (f"{results[0]['policy']}: {len(results)} seeds, diagonal agreement min {min(agree):.1%}, "
+            f"mean {np.mean(agree):.1%}")
+    episodes = [r["episode"] for r in results if r.get("episode")]
+    if episodes:
+        cots = [e["cost_of_transport"] for e in episodes if e["cost_of_transport"] is not None]
+        line += (f"; reached the goal in {sum(e['success'] for e in episodes)}/{len(episodes)}, "
+                 f"mean CoT {np.mean(cots):.3f} over {len(cots)} episodes" if cots else "")
+    return line
 
 
 # --------------------------------------------------------------------------------------------------------- CLI
@@ -144,7 +197,10 @@ def define_flags(fv: flags.FlagValues = flags.FLAGS) -> None:
     flags.DEFINE_list("policy", ["nominal"], "policies: nominal, random, constant:PATH.json or policy.pt paths",
                       flag_values=fv)
     flags.DEFINE_list("seeds", ["0"], "episode seeds (comma-separated)", flag_values=fv)
-    flags.DEFINE_float("seconds", 4.0, "simulated seconds to sample [s]", flag_values=fv)
+    flags.DEFINE_list("window", [str(w) for w in DEFAULT_WINDOW], "analysed window start,end [s] of simulated time",
+                      flag_values=fv)
+    flags.DEFINE_boolean("to_end", False, "run each episode to its end and report its outcome (success, CoT)",
+                         flag_values=fv)
 
 
 def run(f) -> int:
@@ -152,13 +208,21 @@ def run(f) -> int:
     from laelaps_dmc import policy as policy_lib
     tasks = suite.TASKS_BY_DOMAIN[suite.DOMAIN]
     cli.check(f.task in tasks, "task", f.task, f"one of {list(tasks)}")
-    cli.check(np.isfinite(f.seconds) and f.seconds > 0, "seconds", f.seconds, "a duration > 0 s")
+    try:
+        window = [float(w) for w in f.window]
+    except ValueError:
+        window = []
+    cli.check(len(window) == 2 and 0 <= window[0] < window[1] and np.isfinite(window[1]), "window",
+              ",".join(f.window), "start,end [s] with 0 <= start < end")
     seeds = cli.int_list("seeds", f.seeds, minimum=0)
     for spec in f.policy:
         policy_lib.check_policy_spec(spec)
     for spec in f.policy:
-        for seed in seeds:
-            print(format_pattern(analyse(f.task, spec, seed, f.seconds)))
+        results = [analyse(f.task, spec, seed, window, f.to_end) for seed in seeds]
+        for result in results:
+            print(format_pattern(result))
+        if len(results) > 1:
+            print(format_summary(results))
     return 0
 
 
