@@ -292,3 +292,17 @@ def differences(saved: RunConfig, requested: RunConfig, fields=None) -> List[Tup
 
 def load_run_config(data: Optional[Mapping[str, Any]]) -> Optional[RunConfig]:
     return None if data is None else RunConfig.from_dict(data)
+
+
+def field_docs(cls) -> Dict[str, str]:
+    """Each field's docstring (the string literal under it in the class body), for help texts: one place."""
+    import ast
+    import inspect
+    import textwrap
+    body = ast.parse(textwrap.dedent(inspect.getsource(cls))).body[0].body
+    docs = {}
+    for node, doc in zip(body, body[1:]):
+        if isinstance(node, ast.AnnAssign) and isinstance(doc, ast.Expr) and isinstance(doc.value, ast.Constant) \
+                and isinstance(doc.value.value, str):
+            docs[node.target.id] = " ".join(doc.value.value.split())
+    return docs

@@ -59,12 +59,12 @@ def summary(rows: Dict[str, List[dict]], last: int = 20) -> dict:
     tail = episodes[-last:]
     res = {"steps": max((r["step"] for r in episodes), default=0), "episodes": len(episodes)}
     if tail:
-        for k in ("return", "distance", "cost_of_transport", "success", "fallen", "length"):
+        for k in ("return", "distance", "cost_of_transport", "success", "fallen", "steps"):
             vals = [r[k] for r in tail if math.isfinite(r[k])]
             res[f"train_last{last}_{k}"] = float(np.mean(vals)) if vals else math.nan
     if evals:
         res["last_eval"] = {k: evals[-1][k] for k in ("step", "return", "distance", "cost_of_transport",
-                                                      "energy_total", "success", "length")}
+                                                      "energy_total", "success", "steps")}
         best = max(evals, key=lambda r: r["return"] if math.isfinite(r["return"]) else -math.inf)
         res["best_eval"] = {k: best[k] for k in ("step", "return", "distance", "cost_of_transport", "success")}
     return res

@@ -54,9 +54,12 @@ def test_tiny_run_writes_every_output(tiny_run):
         assert os.path.exists(os.path.join(logdir, name)), name
     assert not [f for f in os.listdir(logdir) if ".tmp" in f]  # atomic writes left no temporaries
     config = json.load(open(os.path.join(logdir, "config.json")))
-    for key in ("task", "seed", "total_steps", "buffer_size", "batch_size", "lr", "gamma", "tau", "learning_starts",
-                "alpha_init", "target_entropy", "hidden_sizes", "num_workers", "obs_dim", "git", "versions"):
+    for key in ("task", "seed", "total_steps", "num_workers", "obs_dim", "git", "versions", "config_version"):
         assert key in config, key
+    for key in ("algo", "buffer_size", "batch_size", "lr", "gamma", "tau", "learning_starts", "alpha_init",
+                "target_entropy", "hidden_sizes"):
+        assert key in config["learner"], key
+    assert config["learner"]["algo"] == "sac"
     assert config["task"] == "trot_energy" and config["obs_dim"] == 90
     assert all(config["versions"][k] for k in ("dm-control", "mujoco", "torch", "torchrl"))
     assert config["git"]["commit"]
@@ -65,8 +68,12 @@ def test_tiny_run_writes_every_output(tiny_run):
     assert {"episode", "update", "eval"} <= kinds
     episodes = [r for r in rows if r["kind"] == "episode"]
     assert len(episodes) >= 12  # 10-step episodes, or shorter ones ending in a fall
-    for key in ("return", "length", "distance", "cost_of_transport", "energy_total", "success"):
+    for key in ("return", "steps", "distance", "energy_total", "success", "max_abs_yaw", "speed"):
         assert episodes[0][key] != "", key
+    # CoT is blank exactly where the episode did not move forward (undefined), never "nan".
+    for row in episodes:
+        assert (row["cost_of_transport"] == "") == (float(row["distance"]) <= 0), row
+        assert "nan" not in row.values()
     updates = [r for r in rows if r["kind"] == "update"]
     assert int(updates[-1]["updates"]) == 120 - 50  # one gradient step per env step after learning_starts
     assert int(updates[0]["step"]) > 50
@@ -81,8 +88,8 @@ def test_tiny_run_writes_every_output(tiny_run):
     ckpt = torch.load(os.path.join(logdir, "checkpoint.pt"), weights_only=True)
     assert ckpt["counters"]["step"] == 120 and ckpt["replay"]["len"] == 120
     assert {"torch", "numpy", "python"} <= set(ckpt["rng"])
-    assert {"actor", "critic", "alpha"} == set(ckpt["optimizers"])
-    assert any(k.startswith("target_qvalue_network_params") for k in ckpt["loss"])
+    assert {"actor", "critic", "alpha"} == set(ckpt["learner"]["optimizers"])
+    assert any(k.startswith("target_qvalue_network_params") for k in ckpt["learner"]["loss"])
 
 
 def test_policy_file_of_the_run_acts_inside_the_bounds(tiny_run):
@@ -193,3 +200,45 @@ def test_learning_curve_png(tiny_run, tmp_path):
     assert os.path.getsize(out) > 10_000
     summary = plot_training.summary(plot_training.read_metrics(logdir))
     assert summary["steps"] == 120 and "last_eval" in summary
+
+
+def test_a_run_written_before_the_typed_configs_still_resumes(tiny_run, tmp_path):
+    """Rewrites a run into the pre-refactor layout (flat config.json, version-1 checkpoint with the learner's state
+    at the top level, a `length` CSV column), then resumes it."""
+    logdir, _ = tiny_run
+    old = str(tmp_path / "old")
+    shutil.copytree(logdir, old)
+    config = json.load(open(os.path.join(old, "config.json")))
+    flat = {**{k: v for k, v in config.items() if k not in ("learner", "config_version")}, **config["learner"]}
+    flat.pop("algo")
+    json.dump(flat, open(os.path.join(old, "config.json"), "w"))
+    ckpt_path = os.path.join(old, "checkpoint.pt")
+    ckpt = torch.load(ckpt_path, weights_only=True)
+    learner = ckpt.pop("learner")
+    ckpt.update(version=1, loss=learner["loss"], optimizers=learner["optimizers"])
+    torch.save(ckpt, ckpt_path)
+    text = open(os.path.join(old, "metrics.csv")).read().replace(",steps,", ",length,", 1)
+    open(os.path.join(old, "metrics.csv"), "w").write(text)
+    proc = _run("--logdir", old, "--resume", "--total_steps", "130", "--progress=false")
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert "resumed" in proc.stdout and "done: 130 steps" in proc.stdout
+    episodes = [r for r in _rows(old) if r["kind"] == "episode"]
+    assert episodes[0]["steps"] != ""  # the old column's values kept under the new name
+    assert json.load(open(os.path.join(old, "config.json")))["config_version"] == 2
+
+
+def test_a_checkpoint_from_a_future_version_is_a_clear_error(tiny_run, tmp_path):
+    logdir, _ = tiny_run
+    path = str(tmp_path / "checkpoint.pt")
+    ckpt = torch.load(os.path.join(logdir, "checkpoint.pt"), weights_only=True)
+    ckpt["version"] = 99
+    torch.save(ckpt, path)
+    with pytest.raises(train.TrainError, match="version 99; this laelaps_dmc reads versions"):
+        train.load_checkpoint(path)
+
+
+def test_help_exits_zero_and_lists_every_flag():
+    proc = _run("--help")
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    for flag in ("--total_steps", "--buffer_size", "--algo", "--task_kwargs", "--resume"):
+        assert flag in proc.stdout
