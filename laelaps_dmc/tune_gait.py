@@ -55,6 +55,8 @@ PARAMS = ("x0", "y0", "a")
 def define_flags(fv: flags.FlagValues = flags.FLAGS) -> None:
     """Defines the tool's flags on `fv` (the global FLAGS when run as a module; a fresh FlagValues in tests)."""
     flags.DEFINE_string("task", "trot_energy", "task name (laelaps_dmc.suite)", flag_values=fv)
+    flags.DEFINE_string("task_kwargs", "{}", "JSON object of task arguments, e.g. '{\"time_limit\": 10.0}'",
+                        flag_values=fv)
     flags.DEFINE_string("output", "agents/tuned_gait/gait.json", "the tuned gait JSON (rewritten after every "
                         "generation with the best so far)", flag_values=fv)
     flags.DEFINE_string("evaluations", None, "JSON-lines log of every evaluated candidate; rerunning resumes from it "
@@ -335,16 +337,17 @@ def check_flags(f) -> None:
               "start", ",".join(f.start), bounds)
 
 
-def _goal_distance(task: str) -> float:
-    return float(suite.build_task(task).config.goal_distance)
+def _goal_distance(task: str, task_kwargs: Dict) -> float:
+    return float(suite.build_task(task, **task_kwargs).config.goal_distance)
 
 
 def search_config(f) -> Dict:
     """Everything that determines the search's results (the evaluation log refuses to mix two configs)."""
-    return {"optimiser": "CMA-ES (cma package)", "task": f.task, "task_kwargs": {}, "space": f.space,
+    task_kwargs = cli.json_dict("task_kwargs", f.task_kwargs)
+    return {"optimiser": "CMA-ES (cma package)", "task": f.task, "task_kwargs": task_kwargs, "space": f.space,
             "seeds": list(range(f.episode_seed, f.episode_seed + f.episodes)), "popsize": f.popsize,
             "generations": f.generations, "sigma0": f.sigma0, "start": [float(v) for v in f.start],
-            "failure_cost": f.failure_cost, "seed": f.seed, "goal_distance": _goal_distance(f.task)}
+            "failure_cost": f.failure_cost, "seed": f.seed, "goal_distance": _goal_distance(f.task, task_kwargs)}
 
 
 def run(f) -> int:

@@ -1,0 +1,104 @@
+"""tune_gait: the search space, the failure penalty, a tiny deterministic and resumable search, refused flags."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from absl import flags
+
+from laelaps_dmc import cli, tune_gait
+from laelaps_dmc.controller import ACTION_LOWER_PER_LEG, ACTION_UPPER_PER_LEG
+
+#: 2 agent steps per episode: the tiny searches below cost a few seconds.
+SHORT = '{"time_limit": 1.0}'
+
+
+def _flags(*args):
+    fv = flags.FlagValues()
+    tune_gait.define_flags(fv)
+    fv(["tune_gait", "--noprogress", *args])
+    return fv
+
+
+def test_spaces_share_parameters_between_the_right_legs():
+    # RF, RH, LF, LH: the diagonal space gives RF and LH one triple, RH and LF the other.
+    action = tune_gait.expand([0.01, -0.50, 0.05, -0.02, -0.55, 0.07], "diagonal").reshape(4, 3)
+    np.testing.assert_array_equal(action[0], action[3])
+    np.testing.assert_array_equal(action[1], action[2])
+    assert action[0].tolist() == [0.01, -0.50, 0.05]
+    same = tune_gait.expand([0.0, -0.5, 0.06], "same").reshape(4, 3)
+    assert (same == same[0]).all()
+    assert tune_gait.expand(np.arange(12.0), "leg").tolist() == list(np.arange(12.0))
+
+
+def test_unit_coordinates_map_onto_the_action_bounds():
+    z = np.array([0.0, 1.0, 0.5])
+    np.testing.assert_allclose(tune_gait.from_unit(z, "same"),
+                               [ACTION_LOWER_PER_LEG[0], ACTION_UPPER_PER_LEG[1], np.mean([0.0, 0.10])])
+    x = np.array([-0.04, -0.52, 0.06])
+    np.testing.assert_allclose(tune_gait.from_unit(tune_gait.to_unit(x, "same"), "same"), x)
+    np.testing.assert_allclose(tune_gait.from_unit([-1.0, 2.0, 0.5], "same")[:2],
+                               [ACTION_LOWER_PER_LEG[0], ACTION_UPPER_PER_LEG[1]])  # clipped
+
+
+def test_failures_cost_more_than_any_success_and_less_the_further_they_got():
+    ok = {"success": True, "cost_of_transport": 1.3, "distance": 4.1}
+    assert tune_gait.episode_cost(ok, goal=4.0, failure_cost=5.0) == 1.3
+    near = {"success": False, "cost_of_transport": 0.9, "distance": 3.0}
+    far = {"success": False, "cost_of_transport": 0.9, "distance": 0.5}
+    back = {"success": False, "cost_of_transport": None, "distance": -0.2}
+    costs = [tune_gait.episode_cost(e, 4.0, 5.0) for e in (near, far, back)]
+    assert 5.0 < costs[0] < costs[1] < costs[2] == 10.0
+
+
+def test_tiny_search_is_deterministic_writes_strict_json_and_resumes(tmp_path, capsys):
+    args = ["--task_kwargs", SHORT, "--episodes", "2", "--popsize", "3", "--generations", "2", "--seed", "3"]
+    out_a, out_b = tmp_path / "a" / "gait.json", tmp_path / "b" / "gait.json"
+    assert tune_gait.run(_flags(*args, "--output", str(out_a))) == 0
+    printed = capsys.readouterr().out
+    assert "best action" in printed and "rank" in printed
+    assert tune_gait.run(_flags(*args, "--output", str(out_b))) == 0
+    gait_a = json.loads(out_a.read_text(), parse_constant=lambda c: pytest.fail(f"non-strict JSON: {c}"))
+    gait_b = json.loads(out_b.read_text())
+    assert gait_a["action"] == gait_b["action"] and gait_a["cost"] == gait_b["cost"]
+    assert len(gait_a["action"]) == 12 and gait_a["task"] == "trot_energy"
+    assert [e["seed"] for e in gait_a["episodes"]] == [0, 1]
+    assert gait_a["search"]["evaluations"] == 6 and gait_a["search"]["episodes_simulated"] == 12
+    assert len(gait_a["search"]["runners_up"]) == 5
+    assert gait_a["cost"] <= min(r["cost"] for r in gait_a["search"]["runners_up"])
+
+    # Rerun: every candidate comes from the log, nothing is simulated again, the result is the same.
+    log = out_a.with_name("gait_evaluations.jsonl")
+    lines = log.read_text().splitlines()
+    assert len(lines) == 1 + 6
+    assert tune_gait.run(_flags(*args, "--output", str(out_a))) == 0
+    assert log.read_text().splitlines() == lines
+    assert json.loads(out_a.read_text())["action"] == gait_a["action"]
+    # A kill mid-write leaves a cut line: it is dropped and that candidate simulated again.
+    log.write_text("\n".join(lines[:-1]) + "\n" + lines[-1][:20])
+    assert tune_gait.run(_flags(*args, "--output", str(out_a))) == 0
+    assert len(log.read_text().splitlines()) == 1 + 6
+    # The log of one search does not resume another.
+    with pytest.raises(ValueError, match="failure_cost"):
+        tune_gait.run(_flags(*args, "--failure_cost", "9", "--output", str(out_a)))
+
+
+@pytest.mark.parametrize("flag, value", [("episodes", "0"), ("popsize", "1"), ("generations", "0"),
+                                         ("sigma0", "0"), ("failure_cost", "-1"), ("num_workers", "0"),
+                                         ("start", "0.5,-0.52,0.06"), ("start", "1,2"), ("task", "gallop"),
+                                         ("output", "gait.txt")])
+def test_impossible_flags_are_refused_naming_the_flag(flag, value, tmp_path):
+    extra = [] if flag == "output" else ["--output", str(tmp_path / "g.json")]
+    with pytest.raises(cli.FlagError, match=f"--{flag}="):
+        tune_gait.run(_flags(f"--{flag}={value}", *extra))
+    assert not (tmp_path / "g_evaluations.jsonl").exists()
+
+
+def test_command_line_error_is_one_line_with_status_2():
+    proc = subprocess.run([sys.executable, "-m", "laelaps_dmc.tune_gait", "--episodes", "0"], capture_output=True,
+                          text=True, timeout=120)
+    assert proc.returncode == 2
+    assert proc.stderr.strip().splitlines() == [
+        "python -m laelaps_dmc.tune_gait: error: --episodes=0 is not allowed; expected an integer >= 1"]
