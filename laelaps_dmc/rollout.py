@@ -1,7 +1,7 @@
 """Offscreen rollouts, dm_control.viewer-style: one episode rendered to a video and/or a frame strip.
 
     python -m laelaps_dmc.rollout --task trot_energy --policy nominal --seconds 4 --output trot.mp4
-    python -m laelaps_dmc.rollout --seconds 2 --frames docs/nominal_trot.png --strip-count 6 --width 320 --height 240
+    python -m laelaps_dmc.rollout --seconds 2 --frames docs/nominal_trot.png --strip_count 6 --width 320 --height 240
 
 Rendering is offscreen with `MUJOCO_GL=egl` (set here when unset, before dm_control is imported), so it works with
 no display. Frames are rendered at the video frame rate from the physics state between the 2 ms control ticks (a
@@ -21,7 +21,7 @@ Library use (notebooks, evaluation tools):
     result.metrics[-1]   # env.task.metrics after the last step
 
 Outputs: MP4 through imageio's ffmpeg plugin (imageio-ffmpeg, libx264), GIF through imageio's pillow plugin (no
-ffmpeg), the strip as one PNG of `--strip-count` evenly spaced frames side by side.
+ffmpeg), the strip as one PNG of `--strip_count` evenly spaced frames side by side.
 """
 
 from __future__ import annotations
@@ -30,7 +30,6 @@ import os
 
 os.environ.setdefault("MUJOCO_GL", "egl")  # before dm_control picks a GL backend (glfw fails headless)
 
-import argparse  # noqa: E402
 import dataclasses  # noqa: E402
 import math  # noqa: E402
 import sys  # noqa: E402
@@ -38,6 +37,9 @@ import time  # noqa: E402
 from typing import Callable, List, Optional, Sequence  # noqa: E402
 
 import numpy as np  # noqa: E402
+from absl import flags  # noqa: E402
+
+from laelaps_dmc import cli  # noqa: E402
 
 #: The default camera: the robot's side camera that tracks the trunk.
 DEFAULT_CAMERA = "laelaps/tracking"
@@ -108,6 +110,8 @@ def resolve_camera(physics, camera) -> str:
       ValueError: naming the bad camera and listing the valid names.
     """
     names = camera_names(physics)
+    if isinstance(camera, str) and camera.strip().isdigit():  # "--camera 1" on the command line
+        camera = int(camera)
     if isinstance(camera, (int, np.integer)) and not isinstance(camera, bool):
         if 0 <= camera < len(names):
             return names[camera]
@@ -136,6 +140,82 @@ def _ensure_framebuffer(physics, width: int, height: int):
         glob.offheight = height
 
 
+class _FrameGrabber:
+    """Tick callback that renders frame k at the first control tick at or after k / fps (within half a tick)."""
+
+    def __init__(self, physics, camera, width, height, fps, dt_tick, shadows, wanted, n_frames, keep, on_frame, bar):
+        self.physics, self.camera, self.width, self.height = physics, camera, width, height
+        self.fps, self.dt_tick, self.overrides = fps, dt_tick, ({} if shadows else {"shadow": False})
+        self.wanted, self.n_frames, self.keep, self.on_frame, self.bar = wanted, n_frames, keep, on_frame, bar
+        self.frames: List[np.ndarray] = []
+        self.times: List[float] = []
+        self.next = 0
+        self.render_seconds, self.n_timed = 0.0, 0
+        self._camera = None
+
+    def pending(self) -> Optional[int]:
+        """Next frame index to render, or None when done."""
+        if self.wanted is not None:
+            return self.wanted[self.next] if self.next < len(self.wanted) else None
+        return self.next if self.next < self.n_frames else None
+
+    def _render(self) -> np.ndarray:
+        first = self._camera is None
+        t0 = time.perf_counter()
+        if first:
+            from dm_control.mujoco import engine
+            _ensure_framebuffer(self.physics, self.width, self.height)
+            self._camera = engine.Camera(self.physics, height=self.height, width=self.width, camera_id=self.camera)
+        # Copy: the camera reuses its buffer.
+        frame = np.array(self._camera.render(render_flag_overrides=self.overrides), dtype=np.uint8, copy=True)
+        if not first:  # the first render includes the GL context's creation
+            self.render_seconds += time.perf_counter() - t0
+            self.n_timed += 1
+        return frame
+
+    def __call__(self, physics):
+        while (k := self.pending()) is not None and physics.time() >= k / self.fps - 0.5 * self.dt_tick:
+            frame = self._render()
+            if self.keep:
+                self.frames.append(frame)
+            self.times.append(float(physics.time()))
+            if self.on_frame is not None:
+                self.on_frame(k, float(physics.time()), frame)
+            self.next += 1
+            self.bar.update(1)
+
+
+@dataclasses.dataclass
+class _Trajectory:
+    """qpos, qvel and time after reset and after every agent step, and each step's action, reward and metrics."""
+
+    qpos: list = dataclasses.field(default_factory=list)
+    qvel: list = dataclasses.field(default_factory=list)
+    times: list = dataclasses.field(default_factory=list)
+    actions: list = dataclasses.field(default_factory=list)
+    rewards: list = dataclasses.field(default_factory=list)
+    metrics: list = dataclasses.field(default_factory=list)
+
+    def record_state(self, physics):
+        self.qpos.append(np.array(physics.data.qpos, copy=True))
+        self.qvel.append(np.array(physics.data.qvel, copy=True))
+        self.times.append(float(physics.time()))
+
+    def record_step(self, action, timestep, task):
+        self.actions.append(np.array(action, copy=True))
+        self.rewards.append(float(timestep.reward) if timestep.reward is not None else 0.0)
+        self.metrics.append(dict(task.metrics))
+
+
+def _check_render_args(physics, fps, width, height, camera):
+    fps = float(fps)
+    if not (fps > 0 and math.isfinite(fps)):
+        raise ValueError(f"fps must be positive, got {fps}")
+    if int(width) < 1 or int(height) < 1:
+        raise ValueError(f"frame size must be positive, got width={width} height={height}")
+    return fps, int(width), int(height), resolve_camera(physics, camera)
+
+
 def render_episode(env, policy: Policy, seconds: Optional[float] = 2.0, fps: float = DEFAULT_FPS,
                    camera=DEFAULT_CAMERA, width: int = DEFAULT_WIDTH, height: int = DEFAULT_HEIGHT,
                    progress: bool = False, render: bool = True, shadows: bool = True, keep_frames: bool = True,
@@ -148,7 +228,7 @@ def render_episode(env, policy: Policy, seconds: Optional[float] = 2.0, fps: flo
 
     Args:
       env: a `LaelapsEnvironment` (from `laelaps_dmc.suite.load`).
-      policy: callable observation dict -> action (12,); see `make_policy`.
+      policy: callable observation dict -> action (12,); see `laelaps_dmc.policy.make_policy`.
       seconds: simulated time to run [s]; rounded up to whole agent steps (0.5 s). None runs to the episode end.
         The episode may end earlier (fall, goal, time limit): then `ended_early` is True and there are fewer frames.
       fps: frames per simulated second; `round(seconds * fps)` frames at t = 0, 1/fps, ...
@@ -162,33 +242,18 @@ def render_episode(env, policy: Policy, seconds: Optional[float] = 2.0, fps: flo
       frame_indices: render only these frame indices (of the `fps` grid), e.g. for a frame strip; None renders all.
       on_frame: called as `on_frame(index, time, frame)` after each render (the frame array is not reused).
 
-    Returns:
-      A `RolloutResult`.
-
     Raises:
-      ValueError: bad camera (listing the valid names), fps, size or seconds.
+      ValueError: bad camera (listing the valid names), fps, size, seconds or frame indices.
     """
-    task = env.task
-    physics = env.physics
-    dt_control = float(task.control_timestep)
-    dt_tick = float(task.pv_timestep)
-    if seconds is not None:
-        seconds = float(seconds)
-        if not (seconds > 0 and math.isfinite(seconds)):
-            raise ValueError(f"seconds must be positive, got {seconds}")
+    task, physics = env.task, env.physics
+    if seconds is not None and not (float(seconds) > 0 and math.isfinite(float(seconds))):
+        raise ValueError(f"seconds must be positive, got {seconds}")
     if render:
-        fps = float(fps)
-        if not (fps > 0 and math.isfinite(fps)):
-            raise ValueError(f"fps must be positive, got {fps}")
-        if int(width) < 1 or int(height) < 1:
-            raise ValueError(f"frame size must be positive, got width={width} height={height}")
-        width, height = int(width), int(height)
-        camera = resolve_camera(physics, camera)
+        fps, width, height, camera = _check_render_args(physics, fps, width, height, camera)
     else:
         camera = None
-
-    max_steps = _steps_for(seconds, dt_control) if seconds is not None else None
-    horizon = seconds if seconds is not None else float(getattr(env, "_time_limit", task.time_limit))
+    max_steps = _steps_for(float(seconds), float(task.control_timestep)) if seconds is not None else None
+    horizon = float(seconds) if seconds is not None else float(getattr(env, "_time_limit", task.time_limit))
     n_frames = int(round(horizon * fps)) if render else 0
     wanted = None
     if render and frame_indices is not None:
@@ -200,96 +265,48 @@ def render_episode(env, policy: Policy, seconds: Optional[float] = 2.0, fps: flo
     bar = tqdm(total=(len(wanted) if wanted is not None else n_frames) if render else max_steps,
                unit="frame" if render else "step", disable=not progress, desc="rendering" if render else "rollout",
                leave=False)
-
-    frames: List[np.ndarray] = []
-    frame_times: List[float] = []
-    state = {"next": 0, "timed": 0.0, "n_timed": 0, "first": True}
-    cam = None
-
-    def pending():
-        """Next frame index to render, or None when done."""
-        k = state["next"]
-        if wanted is not None:
-            return wanted[k] if k < len(wanted) else None
-        return k if k < n_frames else None
-
-    def grab(p):
-        nonlocal cam
-        while True:
-            k = pending()
-            if k is None:
-                return
-            # Render at the nearest tick to k / fps (ticks come every dt_tick).
-            if p.time() < k / fps - 0.5 * dt_tick:
-                return
-            t0 = time.perf_counter()
-            if cam is None:
-                from dm_control.mujoco import engine
-                _ensure_framebuffer(physics, width, height)
-                cam = engine.Camera(physics, height=height, width=width, camera_id=camera)
-            overrides = {} if shadows else {"shadow": False}
-            # Copy: the camera reuses its buffer.
-            frame = np.array(cam.render(render_flag_overrides=overrides), dtype=np.uint8, copy=True)
-            elapsed = time.perf_counter() - t0
-            if state["first"]:
-                state["first"] = False  # includes GL context creation
-            else:
-                state["timed"] += elapsed
-                state["n_timed"] += 1
-            if keep_frames:
-                frames.append(frame)
-            frame_times.append(float(p.time()))
-            if on_frame is not None:
-                on_frame(k, float(p.time()), frame)
-            state["next"] += 1
-            bar.update(1)
-
     timestep = env.reset()
     physics = env.physics  # reset may rebuild the Physics (composer hands out weak proxies)
-    qpos, qvel, times, actions, rewards, metrics = [], [], [], [], [], []
-
-    def record():
-        qpos.append(np.array(physics.data.qpos, copy=True))
-        qvel.append(np.array(physics.data.qvel, copy=True))
-        times.append(float(physics.time()))
-
-    record()
-    steps = 0
+    grabber = _FrameGrabber(physics, camera, width, height, fps, float(task.pv_timestep), shadows, wanted, n_frames,
+                            keep_frames, on_frame, bar) if render else None
+    trajectory = _Trajectory()
+    trajectory.record_state(physics)
     ended_early = False
-    if render:
-        env.add_tick_callback(grab)
+    if grabber is not None:
+        env.add_tick_callback(grabber)
+        grabber(physics)  # frame 0: the state after reset
     try:
-        if render:
-            grab(physics)  # frame 0: the state after reset
-        while max_steps is None or steps < max_steps:
-            if render and max_steps is None and pending() is None:
+        while max_steps is None or len(trajectory.actions) < max_steps:
+            if grabber is not None and max_steps is None and grabber.pending() is None:
                 break
             action = np.asarray(policy(timestep.observation), dtype=float)
             timestep = env.step(action)
-            steps += 1
-            actions.append(np.array(action, copy=True))
-            rewards.append(float(timestep.reward) if timestep.reward is not None else float("nan"))
-            metrics.append(dict(task.metrics))
-            record()
-            if not render:
+            trajectory.record_step(action, timestep, task)
+            trajectory.record_state(physics)
+            if grabber is None:
                 bar.update(1)
             if timestep.last():
-                ended_early = max_steps is not None and steps < max_steps
+                ended_early = max_steps is not None and len(trajectory.actions) < max_steps
                 break
     finally:
-        if render:
-            env.remove_tick_callback(grab)
+        if grabber is not None:
+            env.remove_tick_callback(grabber)
         bar.close()
+    return _result(trajectory, grabber, ended_early, camera, fps if render else float("nan"), width, height)
 
-    if render and keep_frames:
-        frame_array = np.stack(frames) if frames else np.zeros((0, height, width, 3), np.uint8)
-    else:
-        frame_array = None
+
+def _result(trajectory: _Trajectory, grabber: Optional[_FrameGrabber], ended_early, camera, fps, width, height):
+    frames = None
+    if grabber is not None and grabber.keep:
+        frames = np.stack(grabber.frames) if grabber.frames else np.zeros((0, height, width, 3), np.uint8)
     return RolloutResult(
-        frames=frame_array, frame_times=np.array(frame_times), qpos=np.stack(qpos), qvel=np.stack(qvel),
-        times=np.array(times), actions=np.array(actions).reshape(len(actions), -1), rewards=np.array(rewards),
-        metrics=metrics, ended_early=ended_early, render_seconds=state["timed"], n_timed_renders=state["n_timed"],
-        camera=camera, fps=fps if render else float("nan"), width=width, height=height)
+        frames=frames, frame_times=np.array(grabber.times if grabber is not None else []),
+        qpos=np.stack(trajectory.qpos), qvel=np.stack(trajectory.qvel), times=np.array(trajectory.times),
+        actions=np.array(trajectory.actions).reshape(len(trajectory.actions), -1),
+        rewards=np.array(trajectory.rewards), metrics=trajectory.metrics, ended_early=ended_early,
+        render_seconds=grabber.render_seconds if grabber is not None else 0.0,
+        n_timed_renders=grabber.n_timed if grabber is not None else 0, camera=camera, fps=fps, width=width,
+        height=height)
 
 
 def rollout(env, policy: Policy, seconds: Optional[float] = 2.0, progress: bool = False) -> RolloutResult:
@@ -399,61 +416,67 @@ def write_video(path, frames: Sequence[np.ndarray], fps: float):
 # ---------------------------------------------------------------------------------------------------------- CLI
 
 
-_SUMMARY_METRICS = ("episode_distance", "episode_energy_total", "cost_of_transport", "lateral_position", "fallen",
-                    "success")
+def define_flags(fv: flags.FlagValues = flags.FLAGS) -> None:
+    """Defines the tool's flags on `fv` (the global FLAGS when run as a module; a fresh FlagValues in tests)."""
+    flags.DEFINE_string("task", "trot", "task name (laelaps_dmc.suite)", flag_values=fv)
+    flags.DEFINE_string("policy", "nominal", "nominal (constant trotting action), random (seeded), "
+                        "constant:PATH.json, or the path of a trained policy.pt", flag_values=fv)
+    flags.DEFINE_float("seconds", 4.0, "simulated seconds (rounded up to 0.5 s agent steps)", flag_values=fv)
+    flags.DEFINE_integer("seed", 0, "seed of the environment and the random policy", flag_values=fv)
+    flags.DEFINE_string("task_kwargs", "{}", "JSON object of suite.load task_kwargs, e.g. '{\"belt_speed\": 0.3}'",
+                        flag_values=fv)
+    flags.DEFINE_string("output", None, "video file, .mp4 (ffmpeg) or .gif (no ffmpeg); default rollout.mp4 when "
+                        "--frames is not given either", flag_values=fv)
+    flags.DEFINE_string("frames", None, "write a PNG strip of --strip_count evenly spaced frames", flag_values=fv)
+    flags.DEFINE_integer("strip_count", 6, "frames in the --frames strip", flag_values=fv)
+    flags.DEFINE_string("camera", DEFAULT_CAMERA, "camera name (laelaps/tracking: side, default; laelaps/front, "
+                        "laelaps/egocentric, top_camera), a unique short name (front) or an index", flag_values=fv)
+    flags.DEFINE_integer("width", DEFAULT_WIDTH, "frame width [px]", flag_values=fv)
+    flags.DEFINE_integer("height", DEFAULT_HEIGHT, "frame height [px]", flag_values=fv)
+    flags.DEFINE_float("fps", DEFAULT_FPS, "frames per simulated second", flag_values=fv)
+    flags.DEFINE_bool("shadows", True, "render shadows (--noshadows is ~4x faster in software GL)", flag_values=fv)
+    flags.DEFINE_bool("progress", True, "show a tqdm progress bar", flag_values=fv)
 
 
-def build_parser() -> argparse.ArgumentParser:
+def _check_flags(f):
     from laelaps_dmc import suite
-    parser = argparse.ArgumentParser(
-        prog="python -m laelaps_dmc.rollout",
-        description="Run one Laelaps II episode and render it offscreen (MUJOCO_GL=egl) to a video and/or a strip.")
-    tasks = ", ".join(suite.TASKS_BY_DOMAIN["laelaps"])
-    parser.add_argument("--task", default="trot", help=f"task name; one of {tasks}")
-    parser.add_argument("--policy", default="nominal", help="nominal (constant trotting action), random (seeded), "
-                        "or the path of a trained policy file")
-    parser.add_argument("--seconds", type=float, default=4.0, help="simulated seconds (rounded up to 0.5 s steps)")
-    parser.add_argument("--seed", type=int, default=0, help="seed of the environment and the random policy")
-    parser.add_argument("--output", help="video file, .mp4 (ffmpeg) or .gif (no ffmpeg); default rollout.mp4 when "
-                        "--frames is not given either")
-    parser.add_argument("--frames", help="write a PNG strip of --strip-count evenly spaced frames")
-    parser.add_argument("--strip-count", type=int, default=6, help="frames in the --frames strip")
-    parser.add_argument("--camera", default=DEFAULT_CAMERA, help="camera name, e.g. laelaps/tracking (side, default), "
-                        "laelaps/front, laelaps/egocentric, top_camera")
-    parser.add_argument("--width", type=int, default=DEFAULT_WIDTH)
-    parser.add_argument("--height", type=int, default=DEFAULT_HEIGHT)
-    parser.add_argument("--fps", type=float, default=DEFAULT_FPS, help="frames per simulated second")
-    parser.add_argument("--no-shadows", action="store_true", help="render without shadows (~4x faster in software GL)")
-    parser.add_argument("--no-progress", action="store_true", help="no tqdm progress bar")
-    return parser
+    tasks = suite.TASKS_BY_DOMAIN[suite.DOMAIN]
+    cli.check(f.task in tasks, "task", f.task, f"one of {list(tasks)}")
+    for name in ("seconds", "fps", "width", "height", "strip_count"):
+        cli.check(f[name].value > 0, name, f[name].value, "a positive number")
+    if f.output is not None:
+        cli.check(os.path.splitext(f.output)[1].lower() in VIDEO_SUFFIXES, "output", f.output,
+                  "a file name ending in .mp4 or .gif")
+    if f.frames is not None:
+        cli.check(os.path.splitext(f.frames)[1].lower() == ".png", "frames", f.frames, "a file name ending in .png")
 
 
-def main(argv: Optional[Sequence[str]] = None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    from laelaps_dmc import suite
+def summary_line(task_metrics) -> str:
+    """The episode's numbers after the last step, named and with units from the metric schema."""
+    from laelaps_dmc import metrics as metrics_lib
+    record = metrics_lib.episode_record(task_metrics, 0.0, 0)
+    parts = []
+    for name in ("distance", "energy_total", "cost_of_transport", "speed", "max_abs_yaw", "lateral_position",
+                 "success", "fallen"):
+        value, unit = record[name], metrics_lib.describe(name).unit
+        text = "undefined" if value is None else (str(value) if isinstance(value, bool) else f"{value:.4g}")
+        parts.append(f"{name}={text}" + (f" {unit}" if unit not in ("1", "bool") and value is not None else ""))
+    return ", ".join(parts)
 
-    output = args.output
-    if output is None and args.frames is None:
-        output = "rollout.mp4"
-    try:
-        if output is not None:
-            _video_format(output)
-        if args.frames is not None and os.path.splitext(args.frames)[1].lower() != ".png":
-            raise ValueError(f"--frames {args.frames!r}: the strip is a PNG; give a name ending in .png")
-        if args.seconds <= 0 or args.fps <= 0 or args.width < 1 or args.height < 1 or args.strip_count < 1:
-            raise ValueError("--seconds, --fps, --width, --height and --strip-count must be positive")
-        env = suite.load("laelaps", args.task, task_kwargs={"random": args.seed})
-        camera = resolve_camera(env.physics, args.camera)
-        from laelaps_dmc.policy import make_policy
-        policy = make_policy(args.policy, env, seed=args.seed)
-    except (ValueError, FileNotFoundError, RuntimeError) as e:
-        parser.error(str(e))  # exits with status 2
 
-    n_frames = int(round(args.seconds * args.fps))
-    strip_at = strip_indices(n_frames, args.strip_count) if args.frames else []
+def run(f) -> int:
+    """The tool on parsed flag values `f`."""
+    from laelaps_dmc import policy as policy_lib, suite
+    _check_flags(f)
+    output = f.output if (f.output is not None or f.frames is not None) else "rollout.mp4"
+    task_kwargs = {"random": f.seed, **cli.json_dict("task_kwargs", f.task_kwargs)}
+    env = suite.load("laelaps", f.task, task_kwargs=task_kwargs)
+    camera = resolve_camera(env.physics, f.camera)
+    policy = policy_lib.make_policy(f.policy, env, seed=f.seed)
+    n_frames = int(round(f.seconds * f.fps))
+    strip_at = strip_indices(n_frames, f.strip_count) if f.frames else []
     strip_frames = {}
-    writer = VideoWriter(output, args.fps) if output else None
+    writer = VideoWriter(output, f.fps) if output else None
 
     def on_frame(index, t, frame):
         if writer is not None:
@@ -462,31 +485,33 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             strip_frames[index] = frame
 
     try:
-        result = render_episode(env, policy, seconds=args.seconds, fps=args.fps, camera=camera, width=args.width,
-                                height=args.height, progress=not args.no_progress, shadows=not args.no_shadows,
-                                keep_frames=False, frame_indices=None if writer is not None else strip_at,
-                                on_frame=on_frame)
+        result = render_episode(env, policy, seconds=f.seconds, fps=f.fps, camera=camera, width=f.width,
+                                height=f.height, progress=f.progress, shadows=f.shadows, keep_frames=False,
+                                frame_indices=None if writer is not None else strip_at, on_frame=on_frame)
     finally:
         if writer is not None and (writer.n_frames or writer.format == ".mp4"):
             writer.close()
     if writer is not None:
-        print(f"wrote {output}: {writer.n_frames} frames, {args.width}x{args.height} at {args.fps:g} fps, "
-              f"camera {camera}")
-    if args.frames:
+        print(f"wrote {output}: {writer.n_frames} frames, {f.width}x{f.height} at {f.fps:g} fps, camera {camera}")
+    if f.frames:
         picked = [strip_frames[i] for i in strip_at if i in strip_frames]
-        write_png(args.frames, make_strip(picked))
-        print(f"wrote {args.frames}: {len(picked)} frames at t = "
-              + ", ".join(f"{i / args.fps:.2f}" for i in strip_at if i in strip_frames) + " s")
+        write_png(f.frames, make_strip(picked))
+        print(f"wrote {f.frames}: {len(picked)} frames at t = "
+              + ", ".join(f"{i / f.fps:.2f}" for i in strip_at if i in strip_frames) + " s")
     if result.ended_early:
-        print(f"note: the episode ended at t = {result.times[-1]:.1f} s, before --seconds {args.seconds:g}",
+        print(f"note: the episode ended at t = {result.times[-1]:.1f} s, before --seconds {f.seconds:g}",
               file=sys.stderr)
     print(f"render cost: {result.ms_per_frame:.1f} ms per frame ({result.n_timed_renders} timed renders)")
     if result.metrics:
-        last = result.metrics[-1]
-        print("metrics after the last step: " + ", ".join(f"{k}={last[k]:.4g}" for k in _SUMMARY_METRICS
-                                                           if k in last))
+        print("after the last step: " + summary_line(result.metrics[-1]))
     return 0
 
 
+def main(argv):
+    cli.no_positional_args(argv)
+    return run(flags.FLAGS)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    define_flags()
+    cli.run(main)

@@ -48,7 +48,6 @@ load_checkpoint, check_checkpoint = checkpoints.load_checkpoint, checkpoints.che
 # Flags: one per RunConfig / LearnerConfig field, help from the field's docstring
 # ====================================================================================================================
 
-FLAGS = flags.FLAGS
 _LOWER_BOUNDS = {"total_steps": 1, "num_workers": 1, "frames_per_batch": 1, "eval_every": 0, "eval_episodes": 1,
                  "checkpoint_every": 1, "torch_threads": 0, "buffer_size": 1, "batch_size": 1, "learning_starts": 0,
                  "lr": 0.0, "utd_ratio": 0.0, "alpha_init": 0.0}
@@ -56,41 +55,41 @@ _ENUMS = {"task": TASKS, "algo": ("sac",), "activation": ("relu", "tanh", "elu")
 _JSON_FIELDS = ("task_kwargs", "environment_kwargs")
 
 
-def _define_flags():
+def define_flags(fv: flags.FlagValues = flags.FLAGS) -> None:
+    """Defines the tool's flags on `fv` (the global FLAGS when run as a module; a fresh FlagValues in tests)."""
     docs = {**config_lib.field_docs(RunConfig), **config_lib.field_docs(LearnerConfig)}
     defaults = config_lib.flat_fields(RunConfig())
     for name in config_lib.RUN_FIELDS + config_lib.LEARNER_FIELDS:
         default, doc = defaults[name], docs[name]
         if name in _ENUMS:
-            flags.DEFINE_enum(name, default, list(_ENUMS[name]), doc)
+            flags.DEFINE_enum(name, default, list(_ENUMS[name]), doc, flag_values=fv)
         elif name in _JSON_FIELDS:
-            flags.DEFINE_string(name, "{}", doc + " A JSON object, e.g. '{\"time_limit\": 5.0}'.")
+            flags.DEFINE_string(name, "{}", doc + " A JSON object, e.g. '{\"time_limit\": 5.0}'.", flag_values=fv)
         elif name == "logdir":
-            flags.DEFINE_string(name, None, doc)
+            flags.DEFINE_string(name, None, doc, flag_values=fv)
         elif name == "hidden_sizes":
-            flags.DEFINE_list(name, [str(h) for h in default], doc)
+            flags.DEFINE_list(name, [str(h) for h in default], doc, flag_values=fv)
         elif isinstance(default, bool):
-            flags.DEFINE_bool(name, default, doc)
+            flags.DEFINE_bool(name, default, doc, flag_values=fv)
         elif isinstance(default, int):
-            flags.DEFINE_integer(name, default, doc, lower_bound=_LOWER_BOUNDS.get(name))
+            flags.DEFINE_integer(name, default, doc, lower_bound=_LOWER_BOUNDS.get(name), flag_values=fv)
         elif isinstance(default, float):
-            flags.DEFINE_float(name, default, doc, lower_bound=_LOWER_BOUNDS.get(name))
+            flags.DEFINE_float(name, default, doc, lower_bound=_LOWER_BOUNDS.get(name), flag_values=fv)
         else:
-            flags.DEFINE_string(name, default, doc)
-    flags.DEFINE_bool("resume", False, "Continue the run in --logdir from its checkpoint.pt; fails if there is none.")
+            flags.DEFINE_string(name, default, doc, flag_values=fv)
+    flags.DEFINE_bool("resume", False, "Continue the run in --logdir from its checkpoint.pt; fails if there is none.",
+                      flag_values=fv)
 
 
-_define_flags()
 
-
-def config_from_flags():
+def config_from_flags(fv: flags.FlagValues = flags.FLAGS):
     """(RunConfig, explicitly given field names) from the parsed flags."""
-    values: Dict[str, Any] = {name: FLAGS[name].value for name in config_lib.RUN_FIELDS + config_lib.LEARNER_FIELDS}
-    values["hidden_sizes"] = cli.int_list("hidden_sizes", FLAGS.hidden_sizes)
+    values: Dict[str, Any] = {name: fv[name].value for name in config_lib.RUN_FIELDS + config_lib.LEARNER_FIELDS}
+    values["hidden_sizes"] = cli.int_list("hidden_sizes", fv.hidden_sizes)
     for name in _JSON_FIELDS:
-        values[name] = cli.json_dict(name, FLAGS[name].value)
-    values["logdir"] = FLAGS.logdir or ""
-    explicit = {name for name in values if FLAGS[name].present}
+        values[name] = cli.json_dict(name, fv[name].value)
+    values["logdir"] = fv.logdir or ""
+    explicit = {name for name in values if fv[name].present}
     learner = LearnerConfig(**{k: values.pop(k) for k in config_lib.LEARNER_FIELDS})
     return RunConfig(learner=learner, **values), explicit
 
@@ -465,9 +464,10 @@ def _loop(run: Run) -> bool:
 
 def main(argv):
     cli.no_positional_args(argv)
-    cfg, explicit = config_from_flags()
-    train(cfg, resume=FLAGS.resume, explicit=explicit)
+    cfg, explicit = config_from_flags(flags.FLAGS)
+    train(cfg, resume=flags.FLAGS.resume, explicit=explicit)
 
 
 if __name__ == "__main__":
+    define_flags()
     cli.run(main)

@@ -11,11 +11,21 @@ import imageio.v3 as iio  # noqa: E402
 import imageio_ffmpeg  # noqa: E402
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
+from absl import flags  # noqa: E402
 
+from laelaps_dmc import cli  # noqa: E402
 from laelaps_dmc import policy as policy_lib  # noqa: E402
 from laelaps_dmc import rollout, suite  # noqa: E402
 
 W, H = 64, 48
+
+
+def _cli(*args):
+    """The rollout command in this process: its flags parsed into a fresh FlagValues, then `rollout.run`."""
+    fv = flags.FlagValues()
+    rollout.define_flags(fv)
+    fv(["rollout", *args])
+    return rollout.run(fv)
 
 
 def _env(seed=0, task="trot", **environment_kwargs):
@@ -35,7 +45,7 @@ def test_frames_at_video_rate_between_agent_steps(nominal_1s):
     # Frame k at the control tick nearest k / fps (ticks every 2 ms), not once per 0.5 s agent step.
     np.testing.assert_allclose(r.frame_times, np.arange(30) / 30, atol=0.001 + 1e-9)
     assert len(r.times) == 3  # reset + 2 agent steps of 0.5 s
-    assert not r.ended_early and len(r.metrics) == 2 and "episode_distance" in r.metrics[-1]
+    assert not r.ended_early and len(r.metrics) == 2 and "distance" in r.metrics[-1]
     # The picture changes between agent steps (the gait is animated) and the robot is in view (not a blank frame).
     assert np.abs(np.diff(r.frames[:15].astype(int), axis=0)).sum(axis=(1, 2, 3)).min() > 0
     assert r.frames[0].std() > 5
@@ -56,21 +66,21 @@ def test_mp4_and_gif_have_seconds_times_fps_frames(tmp_path, nominal_1s):
 
 def test_cli_writes_mp4_gif_and_strip(tmp_path, capsys):
     mp4, gif, strip = tmp_path / "a.mp4", tmp_path / "b.gif", tmp_path / "sub" / "strip.png"
-    common = ["--seconds", "1", "--fps", "10", "--width", str(W), "--height", str(H), "--no-progress"]
-    assert rollout.main(common + ["--output", str(mp4), "--frames", str(strip), "--strip-count", "4"]) == 0
+    common = ["--seconds", "1", "--fps", "10", "--width", str(W), "--height", str(H), "--noprogress"]
+    assert _cli(*common, "--output", str(mp4), "--frames", str(strip), "--strip_count", "4") == 0
     assert imageio_ffmpeg.count_frames_and_secs(str(mp4))[0] == 10
     assert iio.imread(strip).shape == (H, 4 * W, 3)
-    assert rollout.main(common + ["--output", str(gif), "--policy", "random", "--seed", "1", "--no-shadows",
-                                  "--camera", "front"]) == 0
+    assert _cli(*common, "--output", str(gif), "--policy", "random", "--seed", "1", "--noshadows",
+                "--camera", "front") == 0
     assert iio.imread(gif, index=None).shape[0] == 10
     out = capsys.readouterr().out
-    assert "ms per frame" in out and "laelaps/front" in out and "episode_distance" in out
+    assert "ms per frame" in out and "laelaps/front" in out and "distance=" in out and " m," in out
 
 
 def test_strip_only_renders_just_the_strip_frames(tmp_path):
     strip = tmp_path / "strip.png"
-    assert rollout.main(["--seconds", "1", "--width", str(W), "--height", str(H), "--frames", str(strip),
-                         "--strip-count", "3", "--no-progress", "--no-shadows"]) == 0
+    assert _cli("--seconds", "1", "--width", str(W), "--height", str(H), "--frames", str(strip),
+                "--strip_count", "3", "--noprogress", "--noshadows") == 0
     assert iio.imread(strip).shape == (H, 3 * W, 3)
     assert rollout.strip_indices(30, 3) == [0, 14, 29]
     assert rollout.strip_indices(4, 6) == [0, 1, 2, 3]
@@ -109,22 +119,39 @@ def test_camera_names_and_unknown_camera():
     assert all(name in str(error.value) for name in names)
 
 
-def test_cli_unknown_camera_lists_valid_names(capsys):
-    with pytest.raises(SystemExit) as exit_info:
-        rollout.main(["--camera", "nope", "--output", "unused.mp4"])
-    assert exit_info.value.code == 2
-    err = capsys.readouterr().err
-    assert "unknown camera 'nope'" in err and "laelaps/tracking" in err and "laelaps/front" in err
-    assert not os.path.exists("unused.mp4")
+def test_cli_unknown_camera_lists_valid_names(tmp_path):
+    with pytest.raises(ValueError) as error:
+        _cli("--camera", "nope", "--output", str(tmp_path / "unused.mp4"))
+    assert "unknown camera 'nope'" in str(error.value) and "laelaps/tracking" in str(error.value)
+    assert not (tmp_path / "unused.mp4").exists()
+
+
+def test_cli_camera_index_and_task_kwargs(tmp_path, capsys):
+    gif = tmp_path / "front.gif"
+    assert _cli("--camera", "2", "--seconds", "0.5", "--fps", "4", "--width", str(W), "--height", str(H),
+                "--noshadows", "--noprogress", "--task", "treadmill_trot_energy", "--task_kwargs",
+                '{"belt_speed": 0.3}', "--output", str(gif)) == 0
+    assert "camera laelaps/front" in capsys.readouterr().out
+
+
+def test_cli_errors_are_one_line_with_status_2(tmp_path):
+    import subprocess
+    import sys
+    proc = subprocess.run([sys.executable, "-m", "laelaps_dmc.rollout", "--camera", "9", "--output",
+                           str(tmp_path / "x.mp4")], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2 and proc.stderr.strip().count("\n") == 0, proc.stderr
+    assert proc.stderr.startswith("python -m laelaps_dmc.rollout: error: unknown camera 9")
+    proc = subprocess.run([sys.executable, "-m", "laelaps_dmc.rollout", "--help"], capture_output=True, text=True,
+                          timeout=120)
+    assert proc.returncode == 0 and "--strip_count" in proc.stdout
 
 
 def test_missing_policy_file(tmp_path, capsys):
     missing = tmp_path / "no_such_policy.pt"
     with pytest.raises(FileNotFoundError, match="no_such_policy.pt.*does not exist"):
         policy_lib.make_policy(str(missing), _env())
-    with pytest.raises(SystemExit):
-        rollout.main(["--policy", str(missing), "--output", str(tmp_path / "x.mp4")])
-    assert "does not exist" in capsys.readouterr().err
+    with pytest.raises(FileNotFoundError, match="does not exist"):
+        _cli("--policy", str(missing), "--output", str(tmp_path / "x.mp4"))
     assert not (tmp_path / "x.mp4").exists()
 
 
@@ -165,5 +192,5 @@ def test_trained_policy_is_used(tmp_path):
 def test_bad_output_names(tmp_path):
     with pytest.raises(ValueError, match=r"\.mp4 or \.gif"):
         rollout.VideoWriter(tmp_path / "x.avi", fps=30)
-    with pytest.raises(SystemExit):
-        rollout.main(["--frames", str(tmp_path / "strip.jpg")])
+    with pytest.raises(cli.FlagError, match="--frames=.*strip.jpg.*ending in .png"):
+        _cli("--frames", str(tmp_path / "strip.jpg"))
