@@ -84,7 +84,7 @@ def test_spaces_and_the_observation_is_flatten_observation_of_the_dm_env():
         np.testing.assert_array_equal(obs, flatten_observation(timestep.observation))
         assert reward == timestep.reward and not terminated and not truncated
     # The task metrics are reachable through the adapter.
-    assert env.unwrapped.task.metrics["episode_distance"] == dm.task.metrics["episode_distance"]
+    assert env.unwrapped.task.metrics["distance"] == dm.task.metrics["distance"]
 
 
 def test_shipped_policy_acts_on_the_gymnasium_observation():
@@ -128,5 +128,5 @@ def test_render_and_bad_arguments():
     assert env.metadata["render_fps"] == 2.0  # one frame per 0.5 s agent step
     with pytest.raises(ValueError, match="render_mode='human'.*laelaps_dmc.view"):
         gymnasium.make("laelaps_dmc/Trot-v0", render_mode="human")
-    with pytest.raises(ValueError, match="bad task_kwargs"):
+    with pytest.raises(ValueError, match="no_such_weight"):
         gymnasium.make("laelaps_dmc/Trot-v0", task_kwargs={"no_such_weight": 1.0})

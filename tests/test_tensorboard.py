@@ -60,8 +60,13 @@ def test_event_file_is_written(run):
 def test_every_scalar_reads_back_as_in_metrics_csv(run):
     _, events, rows = run
     expected = _csv_series(rows)
-    assert set(events.Tags()["scalars"]) == set(expected)
-    for tag, points in expected.items():
+    tags = set(events.Tags()["scalars"])
+    assert tags <= set(expected), sorted(tags - set(expected))
+    # MetricsLog leaves booleans (success, fallen) out of TensorBoard; every other CSV series is there.
+    for tag in set(expected) - tags:
+        assert {v for _, v in expected[tag]} <= {0.0, 1.0}, tag
+    for tag in tags:
+        points = expected[tag]
         logged = [(e.step, e.value) for e in events.Scalars(tag)]
         assert [s for s, _ in logged] == [s for s, _ in points], tag
         for (_, got), (_, want) in zip(logged, points):
