@@ -14,28 +14,30 @@ identified drivetrain as JSON that `Laelaps(drivetrain=...)` / `suite.load(..., 
 accept, and runs the same experiment on the MuJoCo model (`simulate_experiment`) so that the chain
 CSV -> fit -> model can be checked against the model's own f1, f2.
 
-    python -m laelaps_dmc.identify_friction DATA.csv --joint hip --plot hip.png --output params.json
+    python -m laelaps_dmc.identify_friction hip.csv --joint hip --plot hip.png --output params.json
+    python -m laelaps_dmc.identify_friction knee.csv --joint knee --output params.json   # adds the knee
     python -m laelaps_dmc.identify_friction --simulate --joint knee --output_csv knee_sim.csv --plot knee.png
-
-CSV format (see `CSV_HELP`): a header row with `joint_velocity` [rad/s] and `motor_current` [A], optionally
-`voltage` [V]; other columns are ignored; blank lines and lines starting with `#` are skipped.
+    then: suite.load("laelaps", "trot_energy", task_kwargs={"drivetrain": "params.json"})
 """
 
 from __future__ import annotations
 
-import argparse
 import csv
 import dataclasses
 import json
 import math
 import os
 import re
-import sys
 from typing import Iterable, Optional, Sequence
 
+import mujoco
 import numpy as np
+from absl import flags
+from dm_control import composer, mjcf
 
+from laelaps_dmc import cli, controller, scene
 from laelaps_dmc import drivetrain as drivetrain_lib
+from laelaps_dmc.robot import LEGS, Laelaps
 
 VELOCITY_COLUMN = "joint_velocity"
 CURRENT_COLUMN = "motor_current"
@@ -58,6 +60,10 @@ with '#' are skipped):
   {VOLTAGE_COLUMN:15s} (optional) motor terminal voltage [V]; carried along for the plot/records only
 The current is converted to joint torque with T = K_T i_m n (eq. 1), K_T and n = gearbox x belt
 from the drivetrain table of the chosen --joint (package defaults or --drivetrain JSON)."""
+
+
+# `--help` prints the module docstring: the CSV format belongs there.
+__doc__ += "\n" + CSV_HELP
 
 
 class FrictionDataError(ValueError):
@@ -362,13 +368,18 @@ def plot_fit(path: str, velocity, torque, fit: FrictionFit, joint: str, title: O
 #: Default constant-velocity sweep [rad/s] (each run in both directions). The top speeds stay below the no-load
 #: speeds at 48 V (hip about 11 rad/s, knee about 5 rad/s with the default K_T and n).
 DEFAULT_SIM_VELOCITIES = (0.2, 0.5, 1.0, 1.5, 2.0, 3.0, 4.0)
-#: Physics step of the task suite (tasks.Trot physics_timestep).
-SIM_TIMESTEP = 0.0002
+#: Physics step [s]: the scene's, so the stand simulates like the task suite.
+SIM_TIMESTEP = scene.timestep()
 #: Distance kept from the passive knee's limits (0 ... 1.57 rad) and from the actuated joints' +-1.25 rad [rad].
 LIMIT_MARGIN = 0.15
 #: Angles of the held joints [rad]: the arm during the hip experiment, the hip during the knee experiment.
 HOLD_ARM_FOR_HIP = 0.5
 HOLD_HIP_FOR_KNEE = -0.3
+#: Added to each joint's armature for the PV gains [kg m^2]: the armature dominates, the links add a little.
+LINK_INERTIA = 0.01
+#: Holds [s] before the first pass (the pose settles) and after each pass (the joint comes to rest).
+INITIAL_HOLD = 0.2
+PASS_HOLD = 0.05
 
 
 @dataclasses.dataclass
@@ -386,7 +397,7 @@ class SimulatedExperiment:
 
 
 def _sweep_range(joint: str):
-    """(low, high) travel of the driven joint, clear of its +-1.25 rad range and of the passive-knee limits."""
+    """(low, high) travel of the driven joint [rad], clear of its +-1.25 rad range and of the passive-knee limits."""
     knee_lo, knee_hi = 0.0 + LIMIT_MARGIN, 1.57 - LIMIT_MARGIN   # passive knee q_knee = q_arm - q_hip
     own_lo, own_hi = -1.25 + LIMIT_MARGIN, 1.25 - LIMIT_MARGIN
     if joint == "hip":
@@ -396,6 +407,168 @@ def _sweep_range(joint: str):
     return max(lo, own_lo), min(hi, own_hi)
 
 
+def _travel(joint: str, max_travel: Optional[float]):
+    """`_sweep_range`, shortened to `max_travel` [rad] about its middle when given (slow-speed probes)."""
+    lo, hi = _sweep_range(joint)
+    if max_travel is not None and max_travel < hi - lo:
+        mid = 0.5 * (lo + hi)
+        lo, hi = mid - 0.5 * max_travel, mid + 0.5 * max_travel
+    return lo, hi
+
+
+def hung_robot(drivetrain: drivetrain_lib.Drivetrain, timestep: float = SIM_TIMESTEP, gravity: bool = False):
+    """(robot, physics) of Laelaps hung in the air: attached to a bare composer Arena without a free joint, so the
+    trunk is welded to the world and nothing touches the ground; the scene's solver options, gravity optional."""
+    arena = composer.Arena()
+    robot = Laelaps(drivetrain=drivetrain)
+    arena.attach(robot)
+    scene.apply_options(arena.mjcf_model, timestep=timestep, gravity=None if gravity else "0 0 0")
+    return robot, mjcf.Physics.from_mjcf_model(arena.mjcf_model)
+
+
+@dataclasses.dataclass(frozen=True)
+class Trapezoid:
+    """A rest-to-rest move over `distance` [rad] at cruise `speed` [rad/s], ramps of `acceleration` [rad/s^2]."""
+
+    distance: float
+    speed: float
+    acceleration: float
+
+    def __post_init__(self):
+        if self.acceleration * self.t_ramp**2 > self.distance:  # too fast for a cruise phase within the travel
+            raise ValueError(f"speed {self.speed} rad/s cannot reach a constant-velocity phase over the "
+                             f"{self.distance:.2f} rad travel with acceleration {self.acceleration} rad/s^2")
+
+    @property
+    def t_ramp(self) -> float:
+        """Duration of each ramp [s]."""
+        return self.speed / self.acceleration
+
+    @property
+    def t_cruise(self) -> float:
+        """Duration of the constant-velocity phase [s]."""
+        return (self.distance - self.acceleration * self.t_ramp**2) / self.speed
+
+    @property
+    def duration(self) -> float:
+        """Whole move [s]."""
+        return 2 * self.t_ramp + self.t_cruise
+
+    def at(self, t: float):
+        """(travel [rad], velocity [rad/s], acceleration [rad/s^2]) at time `t` [s] since the start."""
+        acc, t_ramp, t_cruise = self.acceleration, self.t_ramp, self.t_cruise
+        if t < t_ramp:
+            return 0.5 * acc * t**2, acc * t, acc
+        if t < t_ramp + t_cruise:
+            return 0.5 * acc * t_ramp**2 + self.speed * (t - t_ramp), self.speed, 0.0
+        tr = max(min(self.duration - t, t_ramp), 0.0)
+        return self.distance - 0.5 * acc * tr**2, acc * tr, (-acc if tr else 0.0)
+
+
+class TestStand:
+    """The hung robot under PV joint control at the physics rate: one joint is driven, the others hold their pose.
+
+    The driven joint is `joint` ("hip", or "knee": the unit driving the transmission arm `<leg>_knee_motor`) of
+    `leg`; it starts at the low end `lo` of its travel [rad]. Gains kp = J w^2 [N m/rad], kv = 2 J w [N m s/rad]
+    (critically damped at w = `natural_frequency` [rad/s], J = armature + `LINK_INERTIA`).
+    """
+
+    __test__ = False  # not a pytest class
+
+    def __init__(self, joint: str, leg: str, drivetrain: drivetrain_lib.Drivetrain, timestep: float = SIM_TIMESTEP,
+                 gravity: bool = False, natural_frequency: float = 120.0, max_travel: Optional[float] = None):
+        self.timestep = timestep
+        self.robot, self.physics = hung_robot(drivetrain, timestep, gravity)
+        self._m, self._d = self.physics.model.ptr, self.physics.data.ptr
+        leg_index = LEGS.index(leg)
+        self.driven = (self.robot.hip_joints if joint == "hip" else self.robot.knee_motor_joints)[leg_index]
+        actuated = list(self.robot.actuated_joints)
+        self._k = actuated.index(self.driven)
+        jnt = self.physics.bind(actuated)
+        self._dof = np.asarray(jnt.dofadr, dtype=int)
+        self._qadr = np.asarray(jnt.qposadr, dtype=int)
+        self._d_dof = int(self._dof[self._k])
+        self._inertia = np.asarray(jnt.armature, dtype=float) + LINK_INERTIA
+        self._kp = self._inertia * natural_frequency**2
+        self._kv = 2.0 * self._inertia * natural_frequency
+        self._limit = np.asarray(self.physics.bind(self.robot.actuators).ctrlrange, dtype=float)[:, 1]
+        self._fric_type = int(mujoco.mjtConstraint.mjCNSTR_FRICTION_DOF)
+        self._tau = np.empty(len(actuated))
+
+        self.lo, self.hi = _travel(joint, max_travel)
+        q_hip, q_arm = np.full(4, 0.0), np.full(4, HOLD_ARM_FOR_HIP)
+        if joint == "hip":
+            q_hip[leg_index] = self.lo
+        else:
+            q_hip[leg_index], q_arm[leg_index] = HOLD_HIP_FOR_KNEE, self.lo
+        self.robot.set_leg_pose(self.physics, q_hip, q_arm)
+        self.physics.forward()
+        self._q_hold = self.physics.data.qpos[self._qadr].copy()
+
+    def step(self, q_des: float, v_des: float, a_des: float = 0.0, record: bool = False):
+        """One physics step with the driven joint's target angle [rad], velocity [rad/s], acceleration [rad/s^2].
+
+        Returns None, or with `record` (qdot [rad/s], actuator torque [N m], actuator torque less the model's known
+        non-friction loads [N m], the frictionloss force opposing the motion [N m]) of the driven dof.
+        """
+        m, d, k, dof = self._m, self._d, self._k, self._d_dof
+        q_target = self._q_hold.copy()
+        v_target = np.zeros_like(q_target)
+        q_target[k], v_target[k] = q_des, v_des
+        tau = controller.pv_torque(q_target, v_target, d.qpos[self._qadr], d.qvel[self._dof], self._kp, self._kv,
+                                   self._limit, out=self._tau)
+        # Acceleration feed-forward J a (shorter ramp transients): the stand's addition to the PV law.
+        tau[k] = min(max(tau[k] + self._inertia[k] * a_des, -self._limit[k]), self._limit[k])
+        d.ctrl[:] = tau
+        qdot = float(d.qvel[dof])
+        mujoco.mj_step(m, d)  # the forces below belong to the state the step started from (qdot above)
+        if not record:
+            return None
+        rows = np.flatnonzero((d.efc_type[:d.nefc] == self._fric_type) & (d.efc_id[:d.nefc] == dof))
+        f_fric = float(d.efc_force[rows].sum()) if rows.size else 0.0
+        act = float(d.qfrc_actuator[dof])
+        known = float(d.qfrc_bias[dof] - d.qfrc_spring[dof] - (d.qfrc_constraint[dof] - f_fric))
+        return qdot, act, act - known, -f_fric
+
+    def hold(self, duration: float, q_target: float) -> None:
+        """Holds the driven joint at `q_target` [rad] for `duration` [s]."""
+        for _ in range(int(round(duration / self.timestep))):
+            self.step(q_target, 0.0)
+
+
+def sample_pass(stand: TestStand, q_start: float, q_end: float, speed: float, acceleration: float, window: float,
+                settle_time: float, max_windows: int) -> list:
+    """Drives `stand` from `q_start` to `q_end` [rad] on a `Trapezoid` at cruise `speed` [rad/s].
+
+    Returns the recorded windows, each a (steps, 4) array of `TestStand.step` records: at most `max_windows` of
+    `window` [s], spread evenly over the cruise phase after `settle_time` [s].
+    """
+    dt = stand.timestep
+    sign = 1.0 if q_end > q_start else -1.0
+    move = Trapezoid(abs(q_end - q_start), speed, acceleration)
+    n_window = max(1, int(round(window / dt)))
+    first = int(math.ceil((move.t_ramp + settle_time) / dt))
+    last = int(math.floor((move.t_ramp + move.t_cruise) / dt))
+    n_avail = (last - first) // n_window
+    if n_avail < 1:
+        raise ValueError(f"speed {speed} rad/s leaves no {window} s window of constant velocity after "
+                         f"{settle_time} s settling over the {move.distance:.2f} rad travel; lower the speed")
+    picks = np.unique(np.linspace(0, n_avail - 1, min(n_avail, max_windows)).round().astype(int))
+    starts = set(int(first + p * n_window) for p in picks)
+    windows, current = [], None
+    for i in range(int(math.ceil(move.duration / dt))):
+        s, v, a = move.at((i + 1) * dt)
+        if i in starts:
+            current = []
+        record = stand.step(q_start + sign * s, sign * v, sign * a, record=current is not None)
+        if current is not None:
+            current.append(record)
+            if len(current) == n_window:
+                windows.append(np.asarray(current))
+                current = None
+    return windows
+
+
 def simulate_experiment(joint: str, drivetrain: drivetrain_lib.DrivetrainSpec = None, leg: str = "RF",
                         velocities: Sequence[float] = DEFAULT_SIM_VELOCITIES, gravity: bool = False,
                         bias_correction: bool = True, timestep: float = SIM_TIMESTEP, window: float = 0.02,
@@ -403,12 +576,10 @@ def simulate_experiment(joint: str, drivetrain: drivetrain_lib.DrivetrainSpec = 
                         settle_time: float = 0.1, max_travel: Optional[float] = None) -> SimulatedExperiment:
     """The constant-velocity friction experiment on the MuJoCo model of Laelaps II.
 
-    The robot hangs in the air: the Laelaps entity is attached to a plain composer Arena without a free joint, so the
-    trunk is welded to the world and nothing touches the ground. Every actuated joint is held by a stiff PD loop at
-    the physics rate, except the driven one (`joint` of `leg`), which tracks a trapezoidal-velocity trajectory back
-    and forth across its free travel at each speed of `velocities`, once in each direction. In the constant-velocity
-    part of each pass (after `settle_time`), the torque is averaged over windows of `window` seconds; each window is
-    one CSV sample, like one multimeter reading of the paper.
+    On the `TestStand` (robot hung in the air, the other joints held) the driven joint (`joint` of `leg`) tracks a
+    trapezoidal-velocity trajectory back and forth across its free travel at each speed of `velocities`, once in each
+    direction. In the constant-velocity part of each pass (after `settle_time`), the torque is averaged over windows
+    of `window` seconds; each window is one CSV sample, like one multimeter reading of the paper.
 
     Only friction should load the joint at constant velocity. Gravity is off by default (it is the one large
     non-friction load, and configuration-dependent); with `bias_correction` the model's remaining known
@@ -424,18 +595,14 @@ def simulate_experiment(joint: str, drivetrain: drivetrain_lib.DrivetrainSpec = 
       velocities: constant speeds [rad/s] (> 0); each is run in both directions.
       gravity: keep gravity on (then `bias_correction` should be on too).
       bias_correction: subtract the model's known non-friction loads (above).
-      timestep: physics step [s] (the suite's 0.2 ms by default).
+      timestep: physics step [s] (the scene's 0.2 ms by default).
       window: averaging window per sample [s].
       max_windows_per_pass: at most this many samples per pass (evenly spread over its constant-velocity part).
       acceleration: ramp acceleration of the trapezoidal passes [rad/s^2].
-      natural_frequency: bandwidth of the PD loops [rad/s]; gains kp = J w^2, kv = 2 J w with J the joint armature.
+      natural_frequency: bandwidth of the PV loops [rad/s]; gains kp = J w^2, kv = 2 J w with J the joint armature.
       settle_time: time skipped after the ramp before sampling [s].
       max_travel: shorten the sweep to this travel [rad] about the middle of the free range (slow-speed probes).
     """
-    import mujoco
-    from dm_control import composer, mjcf
-    from laelaps_dmc.robot import LEGS, Laelaps
-
     if joint not in drivetrain_lib.JOINT_TYPES:
         raise ValueError(f"unknown joint {joint!r}; expected one of {drivetrain_lib.JOINT_TYPES}")
     if leg not in LEGS:
@@ -444,236 +611,151 @@ def simulate_experiment(joint: str, drivetrain: drivetrain_lib.DrivetrainSpec = 
     if not velocities or any(not (math.isfinite(v) and v > 0) for v in velocities):
         raise ValueError(f"velocities={velocities!r} must be positive speeds [rad/s]")
     dt = drivetrain_lib.load_drivetrain(drivetrain)
-    unit = dt.unit(joint)
-
-    robot = Laelaps(drivetrain=dt)
-    arena = composer.Arena()
-    arena.attach(robot)  # no free joint: the trunk is welded to the world ("hung in the air")
-    option = arena.mjcf_model.option
-    option.timestep = timestep
-    option.integrator = "implicitfast"  # as in tasks.Trot
-    option.noslip_iterations = 0
-    option.cone = "pyramidal"
-    if not gravity:
-        option.gravity = (0.0, 0.0, 0.0)
-    physics = mjcf.Physics.from_mjcf_model(arena.mjcf_model)
-    m, d = physics.model.ptr, physics.data.ptr
-
-    leg_index = LEGS.index(leg)
-    driven = (robot.hip_joints if joint == "hip" else robot.knee_motor_joints)[leg_index]
-    actuated = list(robot.actuated_joints)
-    k_driven = actuated.index(driven)
-    jnt = physics.bind(actuated)
-    dof = np.asarray(jnt.dofadr, dtype=int)
-    qadr = np.asarray(jnt.qposadr, dtype=int)
-    d_dof = int(dof[k_driven])
-    inertia = np.asarray(jnt.armature, dtype=float) + 0.01  # armature dominates; + a little for the links
-    kp = inertia * natural_frequency**2
-    kv = 2.0 * inertia * natural_frequency
-    limit = np.asarray(physics.bind(robot.actuators).ctrlrange, dtype=float)[:, 1]
-
-    lo, hi = _sweep_range(joint)
-    if max_travel is not None and max_travel < hi - lo:
-        mid = 0.5 * (lo + hi)
-        lo, hi = mid - 0.5 * max_travel, mid + 0.5 * max_travel
-    q_hip = np.full(4, 0.0)
-    q_arm = np.full(4, HOLD_ARM_FOR_HIP)
-    if joint == "hip":
-        q_hip[leg_index] = lo
-    else:
-        q_hip[leg_index] = HOLD_HIP_FOR_KNEE
-        q_arm[leg_index] = lo
-    robot.set_leg_pose(physics, q_hip, q_arm)
-    physics.forward()
-    q_hold = physics.data.qpos[qadr].copy()
-    ctrl = np.zeros(len(actuated))
-
-    fric_type = int(mujoco.mjtConstraint.mjCNSTR_FRICTION_DOF)
-
-    def step(q_des_driven: float, v_des_driven: float, record: bool, a_des_driven: float = 0.0):
-        q = d.qpos[qadr]
-        v = d.qvel[dof]
-        q_des = q_hold.copy()
-        v_des = np.zeros_like(q_des)
-        q_des[k_driven], v_des[k_driven] = q_des_driven, v_des_driven
-        tau = kp * (q_des - q) + kv * (v_des - v)
-        tau[k_driven] += inertia[k_driven] * a_des_driven  # acceleration feedforward: shorter ramp transients
-        np.clip(tau, -limit, limit, out=ctrl)
-        d.ctrl[:] = ctrl
-        qdot = float(d.qvel[d_dof])
-        mujoco.mj_step(m, d)  # forces below belong to the state the step started from (qdot above)
-        if not record:
-            return None
-        rows = np.flatnonzero((d.efc_type[:d.nefc] == fric_type) & (d.efc_id[:d.nefc] == d_dof))
-        f_fric = float(d.efc_force[rows].sum()) if rows.size else 0.0
-        act = float(d.qfrc_actuator[d_dof])
-        known = float(d.qfrc_bias[d_dof] - d.qfrc_spring[d_dof] - (d.qfrc_constraint[d_dof] - f_fric))
-        return qdot, act, act - known, -f_fric
-
-    def hold(duration: float, q_target: float):
-        for _ in range(int(round(duration / timestep))):
-            step(q_target, 0.0, False)
-
-    n_window = max(1, int(round(window / timestep)))
-    out = {k: [] for k in ("velocity", "torque", "raw", "fric", "vstd", "vdrift")}
-    q_now = lo
-    hold(0.2, q_now)
+    stand = TestStand(joint, leg, dt, timestep, gravity, natural_frequency, max_travel)
+    windows = []
+    q_now = stand.lo
+    stand.hold(INITIAL_HOLD, q_now)
     for speed in velocities:
-        for target in (hi, lo):
-            sign = 1.0 if target > q_now else -1.0
-            dist = abs(target - q_now)
-            t_ramp = speed / acceleration
-            if acceleration * t_ramp**2 > dist:  # too fast for a cruise phase within the travel
-                raise ValueError(f"speed {speed} rad/s cannot reach a constant-velocity phase over the "
-                                 f"{dist:.2f} rad travel with acceleration {acceleration} rad/s^2")
-            t_cruise = (dist - acceleration * t_ramp**2) / speed
-            total = 2 * t_ramp + t_cruise
-            n_steps = int(math.ceil(total / timestep))
-            first = int(math.ceil((t_ramp + settle_time) / timestep))
-            last = int(math.floor((t_ramp + t_cruise) / timestep))
-            n_avail = (last - first) // n_window
-            if n_avail < 1:
-                raise ValueError(f"speed {speed} rad/s leaves no {window} s window of constant velocity after "
-                                 f"{settle_time} s settling over the {dist:.2f} rad travel; lower the speed")
-            picks = np.unique(np.linspace(0, n_avail - 1, min(n_avail, max_windows_per_pass)).round().astype(int))
-            starts = set(int(first + p * n_window) for p in picks)
-            acc = None
-            for i in range(n_steps):
-                t = (i + 1) * timestep
-                if t < t_ramp:
-                    s, vel, a = 0.5 * acceleration * t**2, acceleration * t, acceleration
-                elif t < t_ramp + t_cruise:
-                    s, vel, a = 0.5 * acceleration * t_ramp**2 + speed * (t - t_ramp), speed, 0.0
-                else:
-                    tr = max(min(total - t, t_ramp), 0.0)
-                    s, vel, a = dist - 0.5 * acceleration * tr**2, acceleration * tr, (-acceleration if tr else 0.0)
-                if i in starts:
-                    acc = []
-                rec = step(q_now + sign * s, sign * vel, acc is not None, sign * a)
-                if acc is not None:
-                    acc.append(rec)
-                    if len(acc) == n_window:
-                        a = np.asarray(acc)
-                        out["velocity"].append(a[:, 0].mean())
-                        out["raw"].append(a[:, 1].mean())
-                        out["torque"].append(a[:, 2].mean())
-                        out["fric"].append(a[:, 3].mean())
-                        out["vstd"].append(a[:, 0].std())
-                        out["vdrift"].append(a[-1, 0] - a[0, 0])
-                        acc = None
+        for target in (stand.hi, stand.lo):
+            windows += sample_pass(stand, q_now, target, speed, acceleration, window, settle_time,
+                                   max_windows_per_pass)
             q_now = target
-            hold(0.05, q_now)
-
-    velocity = np.asarray(out["velocity"])
-    torque = np.asarray(out["torque"] if bias_correction else out["raw"])
-    current = torque_to_current(torque, unit)
-    voltage = unit.winding_resistance * current + unit.torque_constant * unit.ratio * velocity  # steady-state DC motor
-    info = dict(joint=joint, leg=leg, joint_name=driven.full_identifier, velocities=velocities, gravity=gravity,
-                bias_correction=bias_correction, timestep=timestep, window=window, travel=(lo, hi),
+            stand.hold(PASS_HOLD, q_now)
+    info = dict(joint=joint, leg=leg, joint_name=stand.driven.full_identifier, velocities=velocities,
+                gravity=gravity, bias_correction=bias_correction, timestep=timestep, window=window,
+                travel=(stand.lo, stand.hi),
                 held=(("arm", HOLD_ARM_FOR_HIP) if joint == "hip" else ("hip", HOLD_HIP_FOR_KNEE)),
-                sim_time=float(physics.data.time))
-    return SimulatedExperiment(samples=Samples(velocity, current, voltage), torque=torque,
-                               raw_torque=np.asarray(out["raw"]), friction_force=np.asarray(out["fric"]),
-                               velocity_std=np.asarray(out["vstd"]), model_f1=unit.viscous_friction,
-                               model_f2=unit.coulomb_friction, info=info)
+                sim_time=float(stand.physics.data.time))
+    return _experiment(windows, dt.unit(joint), bias_correction, info)
+
+
+def _experiment(windows: Sequence[np.ndarray], unit: drivetrain_lib.ActuationUnit, bias_correction: bool,
+                info: dict) -> SimulatedExperiment:
+    """One sample per window (means of the `TestStand.step` records), converted to the CSV's current (inverse of
+    eq. 1) and voltage (steady-state DC motor, V = R i + K_T n qdot [V])."""
+    # Record columns: qdot, actuator torque, bias-corrected torque, frictionloss force.
+    records = np.array([[w[:, c].mean() for c in range(4)] for w in windows])
+    velocity, raw = records[:, 0], records[:, 1]
+    torque = records[:, 2] if bias_correction else raw.copy()
+    current = torque_to_current(torque, unit)
+    voltage = unit.winding_resistance * current + unit.torque_constant * unit.ratio * velocity
+    return SimulatedExperiment(samples=Samples(velocity, current, voltage), torque=torque, raw_torque=raw,
+                               friction_force=records[:, 3],
+                               velocity_std=np.array([w[:, 0].std() for w in windows]),
+                               model_f1=unit.viscous_friction, model_f2=unit.coulomb_friction, info=info)
 
 
 # --------------------------------------------------------------------------------------------------------------------
 # CLI
 # --------------------------------------------------------------------------------------------------------------------
-def _parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
-        prog="python -m laelaps_dmc.identify_friction",
-        description="Identify the drivetrain friction tau = f1 qdot + f2 sign(qdot) (paper eq. 2) of one "
-                    "actuation unit from constant-velocity current measurements (eq. 1: T = K_T i_m n), or run "
-                    "the same experiment on the MuJoCo model (--simulate).",
-        epilog=CSV_HELP + "\n\nExamples:\n"
-               "  python -m laelaps_dmc.identify_friction hip.csv --joint hip --plot hip.png --output params.json\n"
-               "  python -m laelaps_dmc.identify_friction knee.csv --joint knee --output params.json  # adds knee\n"
-               "  python -m laelaps_dmc.identify_friction --simulate --joint hip --output_csv hip_sim.csv\n"
-               "Then: suite.load('laelaps', 'trot_energy', task_kwargs={'drivetrain': 'params.json'})",
-        formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("data", nargs="?", help="CSV of samples (omit with --simulate)")
-    parser.add_argument("--joint", required=True, choices=drivetrain_lib.JOINT_TYPES,
-                        help="actuation unit: hip, or knee (the unit driving the knee transmission arm)")
-    parser.add_argument("--plot", metavar="PNG", help="draw the samples and the fitted line (paper Fig. 2)")
-    parser.add_argument("--output", metavar="JSON",
-                        help="write the drivetrain with the identified f1 (damping), f2 (frictionloss) of --joint; "
-                             "an existing file is the base, so hip and knee runs into one file accumulate")
-    parser.add_argument("--velocity_band", type=float, default=DEFAULT_VELOCITY_BAND, metavar="B",
-                        help="exclude samples with |joint_velocity| <= B rad/s (default %(default)s)")
-    parser.add_argument("--drivetrain", metavar="JSON",
-                        help="drivetrain table for K_T and n (and the simulated model); default: package defaults")
-    parser.add_argument("--abs_current", action="store_true",
-                        help="the current column holds magnitudes; take the torque sign from the velocity")
-    sim = parser.add_argument_group("simulated experiment")
-    sim.add_argument("--simulate", action="store_true",
-                     help="drive the joint of the MuJoCo model (hung in the air, other joints held) at constant "
-                          "velocities and fit the recorded torque")
-    sim.add_argument("--output_csv", metavar="CSV", help="write the simulated samples in the CSV format above")
-    sim.add_argument("--leg", default="RF", help="leg whose joint is driven (default %(default)s)")
-    sim.add_argument("--velocities", default=",".join(f"{v:g}" for v in DEFAULT_SIM_VELOCITIES),
-                     help="comma-separated constant speeds in rad/s, each run both ways (default %(default)s)")
-    sim.add_argument("--gravity", action="store_true", help="keep gravity on (default off)")
-    sim.add_argument("--no_bias_correction", action="store_true",
-                     help="record the raw actuator torque instead of subtracting the model's known "
-                          "non-friction loads (Coriolis, gravity, knee-loop constraint)")
-    return parser
+def define_flags(fv: flags.FlagValues = flags.FLAGS) -> None:
+    """Defines the tool's flags on `fv` (the global FLAGS when run as a module; a fresh FlagValues in tests)."""
+    flags.DEFINE_enum("joint", None, drivetrain_lib.JOINT_TYPES, "(required) actuation unit: hip, or knee (the unit "
+                      "driving the knee transmission arm)", flag_values=fv)
+    flags.DEFINE_string("plot", None, "PNG: draw the samples and the fitted line (paper Fig. 2)", flag_values=fv)
+    flags.DEFINE_string("output", None, "JSON: write the drivetrain with the identified f1 (damping), f2 "
+                        "(frictionloss) of --joint; an existing file is the base, so hip and knee runs into one "
+                        "file accumulate", flag_values=fv)
+    flags.DEFINE_float("velocity_band", DEFAULT_VELOCITY_BAND, "exclude samples with |joint_velocity| <= this "
+                       "[rad/s] from the fit", flag_values=fv)
+    flags.DEFINE_string("drivetrain", None, "drivetrain JSON for K_T and n (and the simulated model); default: "
+                        "the package defaults", flag_values=fv)
+    flags.DEFINE_bool("abs_current", False, "the current column holds magnitudes; take the torque sign from the "
+                      "velocity", flag_values=fv)
+    flags.DEFINE_bool("simulate", False, "drive the joint of the MuJoCo model (hung in the air, other joints held) "
+                      "at constant velocities and fit the recorded torque, instead of reading a CSV", flag_values=fv)
+    flags.DEFINE_string("output_csv", None, "with --simulate: write the simulated samples in the CSV format",
+                        flag_values=fv)
+    flags.DEFINE_enum("leg", "RF", LEGS, "with --simulate: the leg whose joint is driven", flag_values=fv)
+    flags.DEFINE_list("velocities", [f"{v:g}" for v in DEFAULT_SIM_VELOCITIES], "with --simulate: constant "
+                      "speeds [rad/s], comma-separated, each run both ways", flag_values=fv)
+    flags.DEFINE_bool("gravity", False, "with --simulate: keep gravity on", flag_values=fv)
+    flags.DEFINE_bool("bias_correction", True, "with --simulate: subtract the model's known non-friction loads "
+                      "(Coriolis, gravity, knee-loop constraint) from the actuator torque; --nobias_correction "
+                      "records the raw actuator torque", flag_values=fv)
 
 
-def main(argv: Optional[Sequence[str]] = None) -> int:
-    args = _parser().parse_args(argv)
+def _velocities(values: Sequence[str]) -> list:
+    """--velocities as positive finite speeds [rad/s]."""
     try:
-        base = drivetrain_lib.load_drivetrain(args.drivetrain)
-        unit = base.unit(args.joint)
-        source = args.data
-        if args.simulate:
-            if args.data:
-                raise FrictionDataError("give either a DATA.csv or --simulate, not both")
-            try:
-                velocities = [float(v) for v in args.velocities.split(",") if v.strip()]
-            except ValueError:
-                raise FrictionDataError(f"--velocities {args.velocities!r} must be comma-separated numbers") from None
-            exp = simulate_experiment(args.joint, base, leg=args.leg, velocities=velocities, gravity=args.gravity,
-                                      bias_correction=not args.no_bias_correction)
-            samples = exp.samples
-            source = f"simulated: {exp.info['joint_name']}, {len(samples)} samples"
-            print(f"simulated {exp.info['sim_time']:.1f} s on {exp.info['joint_name']} (travel "
-                  f"{exp.info['travel'][0]:+.2f} .. {exp.info['travel'][1]:+.2f} rad, gravity "
-                  f"{'on' if args.gravity else 'off'}, bias correction {'off' if args.no_bias_correction else 'on'})")
-            if args.output_csv:
-                write_csv(args.output_csv, samples, comments=[
-                    f"laelaps_dmc.identify_friction --simulate --joint {args.joint} --leg {args.leg}",
-                    f"model f1={exp.model_f1:g} N m s/rad, f2={exp.model_f2:g} N m; K_T={unit.torque_constant:g} "
-                    f"N m/A, n={unit.ratio:.6g}; voltage = R i + K_T n qdot with R={unit.winding_resistance:g} ohm",
-                    "joint_velocity [rad/s], motor_current [A], voltage [V]"])
-                print(f"wrote {args.output_csv}")
-        elif not args.data:
-            raise FrictionDataError("no DATA.csv given (or use --simulate)")
-        else:
-            samples = read_csv(args.data, abs_current=args.abs_current)
-        fit, torque = identify(samples, args.joint, base, velocity_band=args.velocity_band)
-        print(f"{args.joint}: f1 = {fit.f1:.5g} N m s/rad (+-{fit.f1_stderr:.2g}), "
-              f"f2 = {fit.f2:.5g} N m (+-{fit.f2_stderr:.2g}), R^2 = {fit.r2:.6f}, RMSE = {fit.rmse:.3g} N m, "
-              f"{fit.n_samples} samples ({fit.n_positive} +, {fit.n_negative} -; {fit.n_excluded} excluded within "
-              f"|qdot| <= {fit.velocity_band:g} rad/s); K_T = {unit.torque_constant:g} N m/A, "
-              f"n = gearbox x belt = {unit.ratio:.5g}")
-        if args.simulate:
-            e1 = (fit.f1 - exp.model_f1) / exp.model_f1 if exp.model_f1 else float("nan")
-            e2 = (fit.f2 - exp.model_f2) / exp.model_f2 if exp.model_f2 else float("nan")
-            print(f"model: f1 = {exp.model_f1:.5g}, f2 = {exp.model_f2:.5g}; fit error f1 {e1:+.3%}, f2 {e2:+.3%}")
-        if args.plot:
-            plot_fit(args.plot, samples.velocity, torque, fit, args.joint,
-                     title=f"{args.joint} friction model (eq. 2){' - simulated' if args.simulate else ''}")
-            print(f"wrote {args.plot}")
-        if args.output:
-            write_params(args.output, fit, args.joint, base=base, source=source)
-            print(f"wrote {args.output} (load with drivetrain={args.output!r})")
-    except FrictionDataError as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
+        out = [float(v) for v in values]
+    except ValueError:
+        out = []
+    if not out or not all(math.isfinite(v) and v > 0 for v in out):
+        raise cli.FlagError(f"--velocities={','.join(values)!r}: expected positive speeds [rad/s] separated by "
+                            f"commas, e.g. 0.5,1.5,3")
+    return out
+
+
+def _drivetrain(path: Optional[str]) -> drivetrain_lib.Drivetrain:
+    """--drivetrain loaded, its errors as one FlagError naming the file and the expected content."""
+    try:
+        return drivetrain_lib.load_drivetrain(path)
+    except (ValueError, TypeError) as e:
+        raise cli.FlagError(f"--drivetrain={path!r}: {e}; expected a JSON object {{\"hip\": {{field: value}}, "
+                            f"\"knee\": {{...}}}} of drivetrain fields, as --output writes") from None
+
+
+def _simulate(f, base: drivetrain_lib.Drivetrain, unit: drivetrain_lib.ActuationUnit):
+    """--simulate: the experiment on the model, reported and (with --output_csv) written; returns it."""
+    exp = simulate_experiment(f.joint, base, leg=f.leg, velocities=_velocities(f.velocities), gravity=f.gravity,
+                              bias_correction=f.bias_correction)
+    print(f"simulated {exp.info['sim_time']:.1f} s on {exp.info['joint_name']} (travel "
+          f"{exp.info['travel'][0]:+.2f} .. {exp.info['travel'][1]:+.2f} rad, gravity "
+          f"{'on' if f.gravity else 'off'}, bias correction {'on' if f.bias_correction else 'off'})")
+    if f.output_csv:
+        write_csv(f.output_csv, exp.samples, comments=[
+            f"laelaps_dmc.identify_friction --simulate --joint {f.joint} --leg {f.leg}",
+            f"model f1={exp.model_f1:g} N m s/rad, f2={exp.model_f2:g} N m; K_T={unit.torque_constant:g} "
+            f"N m/A, n={unit.ratio:.6g}; voltage = R i + K_T n qdot with R={unit.winding_resistance:g} ohm",
+            "joint_velocity [rad/s], motor_current [A], voltage [V]"])
+        print(f"wrote {f.output_csv}")
+    return exp
+
+
+def run(f, data: Optional[str] = None) -> int:
+    """The tool on parsed flag values `f` and the CSV path `data` (None with --simulate)."""
+    if f.joint is None:
+        raise cli.FlagError(f"--joint is required: one of {list(drivetrain_lib.JOINT_TYPES)}")
+    cli.check(math.isfinite(f.velocity_band) and f.velocity_band >= 0, "velocity_band", f.velocity_band,
+              "a finite speed >= 0 rad/s")
+    if f.simulate and data:
+        raise cli.FlagError(f"give either a DATA.csv ({data!r}) or --simulate, not both")
+    if not f.simulate and not data:
+        raise cli.FlagError("no DATA.csv given (or use --simulate); see --help for the CSV format")
+    cli.check(f.simulate or not f.output_csv, "output_csv", f.output_csv, "only with --simulate")
+    base = _drivetrain(f.drivetrain)
+    unit = base.unit(f.joint)
+    if f.simulate:
+        exp = _simulate(f, base, unit)
+        samples, source = exp.samples, f"simulated: {exp.info['joint_name']}, {len(exp.samples)} samples"
+    else:
+        samples, source = read_csv(data, abs_current=f.abs_current), data
+    fit, torque = identify(samples, f.joint, base, velocity_band=f.velocity_band)
+    print(f"{f.joint}: f1 = {fit.f1:.5g} N m s/rad (+-{fit.f1_stderr:.2g}), "
+          f"f2 = {fit.f2:.5g} N m (+-{fit.f2_stderr:.2g}), R^2 = {fit.r2:.6f}, RMSE = {fit.rmse:.3g} N m, "
+          f"{fit.n_samples} samples ({fit.n_positive} +, {fit.n_negative} -; {fit.n_excluded} excluded within "
+          f"|qdot| <= {fit.velocity_band:g} rad/s); K_T = {unit.torque_constant:g} N m/A, "
+          f"n = gearbox x belt = {unit.ratio:.5g}")
+    if f.simulate:
+        e1 = (fit.f1 - exp.model_f1) / exp.model_f1 if exp.model_f1 else float("nan")
+        e2 = (fit.f2 - exp.model_f2) / exp.model_f2 if exp.model_f2 else float("nan")
+        print(f"model: f1 = {exp.model_f1:.5g}, f2 = {exp.model_f2:.5g}; fit error f1 {e1:+.3%}, f2 {e2:+.3%}")
+    if f.plot:
+        plot_fit(f.plot, samples.velocity, torque, fit, f.joint,
+                 title=f"{f.joint} friction model (eq. 2){' - simulated' if f.simulate else ''}")
+        print(f"wrote {f.plot}")
+    if f.output:
+        write_params(f.output, fit, f.joint, base=base, source=source)
+        print(f"wrote {f.output} (load with drivetrain={f.output!r})")
     return 0
 
 
+def main(argv):
+    data = cli.no_positional_args(argv, allowed=1)
+    return run(flags.FLAGS, data[0] if data else None)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    define_flags()
+    cli.run(main)

@@ -3,42 +3,77 @@
     MUJOCO_GL=egl python -m laelaps_dmc.plot_training runs/trot_energy_sac            # -> <logdir>/learning_curve.png
     python -m laelaps_dmc.plot_training runs/trot_energy_sac --out docs/trot_energy_sac_curve.png --window 20
 
-Reads `metrics.csv` written by `laelaps_dmc.train`: training episodes (stochastic policy) as faint points with a
-rolling mean (CoT: median) over `--window` episodes, deterministic evaluations as markers. CoT is only defined for episodes that
-moved forward; the others are left out of its panel (their count is in the legend).
+LOGDIR (the one positional argument) is a `laelaps_dmc.train --logdir`, or its metrics.csv. Its columns come from
+the metric schema (`laelaps_dmc.metrics.EPISODE_KEYS`: return, steps, distance, cost_of_transport, ...); files of
+older runs with `length` instead of `steps` read the same. Training episodes (stochastic policy) are drawn as faint
+points with a rolling mean (CoT: median) over `--window` episodes, deterministic evaluations as markers. CoT is only
+defined for episodes that moved forward (a blank cell otherwise); the others are left out of its panel (their count
+is in the legend).
 """
 
 from __future__ import annotations
 
-import argparse
 import csv
 import math
 import os
 from typing import Dict, List, Optional
 
 import numpy as np
+from absl import flags
+
+from laelaps_dmc import cli
+from laelaps_dmc import metrics as metrics_lib
+from laelaps_dmc.run_log import METRICS_FILE, RENAMED_COLUMNS
+
+COT = "cost_of_transport"
+
+
+def metrics_path(path: str) -> str:
+    """`path` itself (a metrics.csv) or `<path>/metrics.csv`; FileNotFoundError naming what is missing."""
+    if os.path.isdir(path):
+        csv_path = os.path.join(path, METRICS_FILE)
+        if not os.path.isfile(csv_path):
+            raise FileNotFoundError(f"{path}: no {METRICS_FILE} in this directory; expected a laelaps_dmc.train "
+                                    f"--logdir or its {METRICS_FILE}")
+        return csv_path
+    if not os.path.isfile(path):
+        raise FileNotFoundError(f"{path}: no such directory or file; expected a laelaps_dmc.train --logdir or its "
+                                f"{METRICS_FILE}")
+    return path
+
+
+def _number(key: str, text: Optional[str]) -> float:
+    """A cell as a float; NaN where blank or not a number, and for an undefined CoT (blank, or the task's -1)."""
+    try:
+        value = float(text) if text not in ("", None) else math.nan
+    except ValueError:
+        return math.nan
+    if key == COT and not value >= 0:  # COT_UNDEFINED (-1) or NaN: no forward motion
+        return math.nan
+    return value
 
 
 def read_metrics(path: str) -> Dict[str, List[dict]]:
-    """metrics.csv rows grouped by kind, numbers as floats (NaN where blank)."""
-    if os.path.isdir(path):
-        path = os.path.join(path, "metrics.csv")
-    if not os.path.isfile(path):
-        raise FileNotFoundError(f"no metrics file at {path}")
+    """metrics.csv rows grouped by kind, numbers as floats (NaN where blank); `length` is read as `steps`."""
+    path = metrics_path(path)
     out: Dict[str, List[dict]] = {}
     with open(path, newline="") as f:
-        for row in csv.DictReader(f):
-            parsed = {}
+        reader = csv.DictReader(f)
+        if not reader.fieldnames or "kind" not in reader.fieldnames or "step" not in reader.fieldnames:
+            raise ValueError(f"{path}: not a training metrics file (expected columns 'kind' and 'step', "
+                             f"found {reader.fieldnames})")
+        for row in reader:
+            parsed = {"kind": row["kind"]}
             for k, v in row.items():
-                if k == "kind":
-                    parsed[k] = v
+                if k is None or k == "kind":  # None: cells beyond the header
                     continue
-                try:
-                    parsed[k] = float(v) if v not in ("", None) else math.nan
-                except ValueError:
-                    parsed[k] = math.nan
+                parsed[RENAMED_COLUMNS.get(k, k)] = _number(RENAMED_COLUMNS.get(k, k), v)
             out.setdefault(row["kind"], []).append(parsed)
     return out
+
+
+def _value(row: dict, key: str) -> float:
+    return row.get(key, math.nan)
 
 
 def rolling(values, window: int, stat=np.mean):
@@ -54,23 +89,26 @@ def rolling(values, window: int, stat=np.mean):
 
 
 def summary(rows: Dict[str, List[dict]], last: int = 20) -> dict:
-    """Numbers for a report: last evaluation, best evaluation, means over the last `last` training episodes."""
+    """Numbers for a report: agent steps and episodes so far, the last and the best evaluation, and means over the
+    last `last` training episodes (CoT over those that have one; NaN where none has)."""
     episodes, evals = rows.get("episode", []), rows.get("eval", [])
     tail = episodes[-last:]
     res = {"steps": max((r["step"] for r in episodes), default=0), "episodes": len(episodes)}
     if tail:
-        for k in ("return", "distance", "cost_of_transport", "success", "fallen", "steps"):
-            vals = [r[k] for r in tail if math.isfinite(r[k])]
+        for k in ("return", "distance", COT, "success", "fallen", "steps"):
+            vals = [_value(r, k) for r in tail if math.isfinite(_value(r, k))]
             res[f"train_last{last}_{k}"] = float(np.mean(vals)) if vals else math.nan
     if evals:
-        res["last_eval"] = {k: evals[-1][k] for k in ("step", "return", "distance", "cost_of_transport",
-                                                      "energy_total", "success", "steps")}
-        best = max(evals, key=lambda r: r["return"] if math.isfinite(r["return"]) else -math.inf)
-        res["best_eval"] = {k: best[k] for k in ("step", "return", "distance", "cost_of_transport", "success")}
+        res["last_eval"] = {k: _value(evals[-1], k) for k in ("step", "return", "distance", COT, "energy_total",
+                                                               "success", "steps")}
+        best = max(evals, key=lambda r: _value(r, "return") if math.isfinite(_value(r, "return")) else -math.inf)
+        res["best_eval"] = {k: _value(best, k) for k in ("step", "return", "distance", COT, "success")}
     return res
 
 
 def plot(logdir: str, out: Optional[str] = None, window: int = 20, title: Optional[str] = None) -> str:
+    """Draws the curve of `logdir` (or its metrics.csv) into `out` (default <logdir>/learning_curve.png); returns
+    the PNG path."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -78,27 +116,28 @@ def plot(logdir: str, out: Optional[str] = None, window: int = 20, title: Option
     rows = read_metrics(logdir)
     episodes, evals = rows.get("episode", []), rows.get("eval", [])
     if not episodes:
-        raise ValueError(f"{logdir}: metrics.csv has no episode rows yet")
+        raise ValueError(f"{logdir}: {METRICS_FILE} has no episode rows yet")
     step = np.array([r["step"] for r in episodes])
     fig, axes = plt.subplots(3, 1, figsize=(8, 9), sharex=True)
-    panels = (("return", "episode return"), ("distance", "episode distance [m]"),
-              ("cost_of_transport", "cost of transport"))
+    units = {m.name: m.unit for m in metrics_lib.EPISODE_METRICS}
+    panels = (("return", "episode return"), ("distance", f"episode distance [{units['distance']}]"),
+              (COT, "cost of transport"))
     for ax, (key, label) in zip(axes, panels):
-        y = np.array([r[key] for r in episodes])
+        y = np.array([_value(r, key) for r in episodes])
         finite = np.isfinite(y)
         ax.plot(step[finite], y[finite], ".", ms=2, alpha=0.25, color="tab:blue", label="training episodes")
         # CoT: a median, since a short forward distance makes single episodes' CoT explode
-        stat, name = (np.median, "median") if key == "cost_of_transport" else (np.mean, "mean")
+        stat, name = (np.median, "median") if key == COT else (np.mean, "mean")
         ax.plot(step, rolling(y, window, stat), color="tab:blue", lw=1.5, label=f"rolling {name} ({window} episodes)")
         if evals:
             es = np.array([r["step"] for r in evals])
-            ey = np.array([r[key] for r in evals])
+            ey = np.array([_value(r, key) for r in evals])
             ok = np.isfinite(ey)
             ax.plot(es[ok], ey[ok], "o-", color="tab:red", ms=4, lw=1, label="deterministic evaluation")
-        if key == "cost_of_transport":
-            ax.set_yscale("log")
-            n_nan = int((~finite).sum())
-            ax.plot([], [], " ", label=f"{n_nan} episodes without forward motion (no CoT)")
+        if key == COT:
+            if finite.any():  # a log axis needs positive data
+                ax.set_yscale("log")
+            ax.plot([], [], " ", label=f"{int((~finite).sum())} episodes without forward motion (no CoT)")
         for i, r in enumerate(rows.get("resume", [])):  # where a killed / extended run was resumed
             ax.axvline(r["step"], color="gray", ls="--", lw=0.8, label="resumed" if i == 0 else None)
         ax.set_ylabel(label)
@@ -113,19 +152,34 @@ def plot(logdir: str, out: Optional[str] = None, window: int = 20, title: Option
     return out
 
 
-def main(argv=None):
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("logdir", help="a laelaps_dmc.train --logdir (or its metrics.csv)")
-    parser.add_argument("--out", default=None, help="PNG path (default <logdir>/learning_curve.png)")
-    parser.add_argument("--window", type=int, default=20, help="rolling-mean window in episodes")
-    parser.add_argument("--title", default=None)
-    args = parser.parse_args(argv)
-    path = plot(args.logdir, args.out, args.window, args.title)
+# --------------------------------------------------------------------------------------------------------------------
+# CLI
+# --------------------------------------------------------------------------------------------------------------------
+def define_flags(fv: flags.FlagValues = flags.FLAGS) -> None:
+    """Defines the tool's flags on `fv` (the global FLAGS when run as a module; a fresh FlagValues in tests)."""
+    flags.DEFINE_string("out", None, "PNG path (default <logdir>/learning_curve.png)", flag_values=fv)
+    flags.DEFINE_integer("window", 20, "rolling-mean window [episodes]", flag_values=fv)
+    flags.DEFINE_string("title", None, "plot title (default: the logdir's name)", flag_values=fv)
+
+
+def run(f, logdir: Optional[str] = None) -> int:
+    """The tool on parsed flag values `f` and the positional LOGDIR."""
+    if not logdir:
+        raise cli.FlagError("no LOGDIR given: expected a laelaps_dmc.train --logdir or its metrics.csv")
+    cli.check(f.window >= 1, "window", f.window, "an integer >= 1")
+    metrics_path(logdir)  # a missing run is refused before matplotlib is imported
+    path = plot(logdir, f.out, f.window, f.title)
     print(f"wrote {path}")
-    rows = read_metrics(args.logdir)
-    for k, v in summary(rows).items():
+    for k, v in summary(read_metrics(logdir)).items():
         print(f"  {k}: {v}")
+    return 0
+
+
+def main(argv):
+    logdir = cli.no_positional_args(argv, allowed=1)
+    return run(flags.FLAGS, logdir[0] if logdir else None)
 
 
 if __name__ == "__main__":
-    main()
+    define_flags()
+    cli.run(main)

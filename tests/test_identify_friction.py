@@ -1,17 +1,36 @@
 """Issue 5: drivetrain friction identification (paper section 2.2, eqs. 1-2)."""
 
 import json
+import os
 import re
+import subprocess
+import sys
 
 import numpy as np
 import pytest
+from absl import flags
 
+from laelaps_dmc import cli
 from laelaps_dmc import drivetrain as drivetrain_lib
 from laelaps_dmc import identify_friction as idf
 from laelaps_dmc import suite
 
 
 # --- helpers -----------------------------------------------------------------------------------------------------------
+def _cli(*args):
+    """The command in this process: flags parsed into a fresh FlagValues, the CSV path positional, then `run`."""
+    fv = flags.FlagValues()
+    idf.define_flags(fv)
+    data = cli.no_positional_args(fv(["identify_friction", *args]), allowed=1)
+    return idf.run(fv, *data)
+
+
+def _tool(*args):
+    """`python -m laelaps_dmc.identify_friction ARGS` in a subprocess."""
+    return subprocess.run([sys.executable, "-m", "laelaps_dmc.identify_friction", *args], capture_output=True,
+                          text=True, timeout=120, cwd=os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+
+
 def _synthetic(f1, f2, noise, joint="hip", speeds=(0.3, 0.8, 1.5, 2.5, 4.0), reps=8, seed=0):
     """Samples (velocity [rad/s], current [A]) of tau = f1 qdot + f2 sign(qdot) + N(0, noise) through eq. (1)."""
     rng = np.random.default_rng(seed)
@@ -131,8 +150,8 @@ def test_fewer_than_three_samples_per_direction(tmp_path):
     samples = idf.read_csv(path)
     with pytest.raises(idf.FrictionDataError, match=r"only 2 sample\(s\) in the negative direction.*at least 3"):
         idf.identify(samples, "hip", velocity_band=0.05)
-    # CLI: exit status 2 and the message on stderr.
-    assert idf.main([path, "--joint", "hip"]) == 2
+    with pytest.raises(idf.FrictionDataError, match=r"only 2 sample\(s\) in the negative direction"):
+        _cli(path, "--joint", "hip")
 
 
 def test_all_samples_at_one_velocity(tmp_path):
@@ -156,7 +175,7 @@ def test_cli_fit_plot_json_round_trip(tmp_path, capsys):
     v, _, i = _synthetic(0.25, 0.8, 0.01, joint="knee", seed=1)
     knee_path = _write(tmp_path, _csv_text(v, i), "knee.csv")
     params, plot = str(tmp_path / "params.json"), str(tmp_path / "hip.png")
-    assert idf.main([csv_path, "--joint", "hip", "--plot", plot, "--output", params]) == 0
+    assert _cli(csv_path, "--joint", "hip", "--plot", plot, "--output", params) == 0
     out = capsys.readouterr().out
     printed = dict(re.findall(r"(f1|f2|R\^2) = ([-0-9.e+]+)", out))
     assert float(printed["f1"]) == pytest.approx(0.3, abs=0.01)
@@ -164,7 +183,7 @@ def test_cli_fit_plot_json_round_trip(tmp_path, capsys):
     assert 0.999 < float(printed["R^2"]) <= 1 and " 80 samples (40 +, 40 -" in out
     assert (tmp_path / "hip.png").stat().st_size > 10_000
     # A second run into the same file adds the knee and keeps the hip.
-    assert idf.main([knee_path, "--joint", "knee", "--output", params]) == 0
+    assert _cli(knee_path, "--joint", "knee", "--output", params) == 0
     data = json.loads((tmp_path / "params.json").read_text())
     assert set(data["fit"]) == {"hip", "knee"}
     dt = drivetrain_lib.load_drivetrain(params)
@@ -213,11 +232,71 @@ def test_simulated_experiment_recovers_model_friction(joint, tmp_path):
 def test_simulate_cli_writes_csv_and_params(tmp_path, capsys):
     model, csv_path, params = str(tmp_path / "model.json"), str(tmp_path / "knee.csv"), str(tmp_path / "p.json")
     drivetrain_lib.load_drivetrain(MODEL).save_json(model)
-    assert idf.main(["--simulate", "--joint", "knee", "--drivetrain", model, "--velocities", "1,3",
-                     "--output_csv", csv_path, "--output", params]) == 0
+    assert _cli("--simulate", "--joint", "knee", "--drivetrain", model, "--velocities", "1,3",
+                "--output_csv", csv_path, "--output", params) == 0
     assert "fit error f1" in capsys.readouterr().out
     samples = idf.read_csv(csv_path)
     assert samples.voltage is not None and np.all(np.sign(samples.voltage) == np.sign(samples.velocity))
     dt = drivetrain_lib.load_drivetrain(params)
     assert dt.knee.viscous_friction == pytest.approx(0.22, rel=0.05)
     assert dt.knee.coulomb_friction == pytest.approx(0.9, rel=0.05)
+
+
+# --- command-line errors ----------------------------------------------------------------------------------------------
+def test_help_exits_0_and_shows_the_csv_format():
+    proc = _tool("--help")
+    assert proc.returncode == 0, proc.stderr
+    assert "motor_current" in proc.stdout and "T = K_T i_m n" in proc.stdout
+    assert "--velocities" in proc.stdout and "--[no]bias_correction" in proc.stdout
+
+
+@pytest.mark.parametrize("content,match", [
+    (None, r"--drivetrain='.*bad.json': drivetrain file .* does not exist; expected a JSON object"),
+    ("{not json", r"--drivetrain='.*bad.json': drivetrain file .* is not valid JSON"),
+    ('{"hip": {"torque_constant": -1}}', r"--drivetrain='.*bad.json': drivetrain parameter torque_constant=-1 "
+                                         r"must be a finite number > 0"),
+])
+def test_bad_drivetrain_file_is_one_line_exit_2(tmp_path, content, match):
+    bad = tmp_path / "bad.json"
+    if content is not None:
+        bad.write_text(content)
+    csv_path = _write(tmp_path, _csv_text(*_synthetic(0.3, 1.2, 0.0)[::2]))
+    proc = _tool(csv_path, "--joint", "hip", "--drivetrain", str(bad))
+    assert proc.returncode == 2, proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in proc.stderr, proc.stderr
+    assert lines[0].startswith("python -m laelaps_dmc.identify_friction: error: ")
+    assert re.search(match, lines[0]), lines[0]
+
+
+def test_bad_csv_and_flag_values_are_one_line_exit_2(tmp_path):
+    bad_csv = _write(tmp_path, "joint_velocity,motor_current\n1,abc\n")
+    proc = _tool(bad_csv, "--joint", "hip")
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr
+    assert proc.stderr.strip() == (f"python -m laelaps_dmc.identify_friction: error: {bad_csv} line 2, column "
+                                   "'motor_current': 'abc' is not a number")
+    proc = _tool(bad_csv, "--joint", "elbow")
+    assert proc.returncode == 2 and len(proc.stderr.strip().splitlines()) == 1
+    assert "--joint" in proc.stderr and "hip" in proc.stderr and "knee" in proc.stderr
+
+
+@pytest.mark.parametrize("args,match", [
+    (["data.csv"], r"--joint is required: one of \['hip', 'knee'\]"),
+    (["--joint", "hip"], r"no DATA.csv given"),
+    (["data.csv", "--joint", "hip", "--simulate"], r"either a DATA.csv .* or --simulate"),
+    (["a.csv", "b.csv", "--joint", "hip"], r"unexpected arguments: b.csv"),
+    (["--simulate", "--joint", "hip", "--velocities", "1,x"], r"--velocities='1,x': expected positive speeds"),
+    (["--simulate", "--joint", "hip", "--velocities", "-1"], r"--velocities='-1': expected positive speeds"),
+    (["data.csv", "--joint", "hip", "--velocity_band", "-0.1"], r"--velocity_band=-0.1 is not allowed"),
+    (["data.csv", "--joint", "hip", "--output_csv", "x.csv"], r"--output_csv='x.csv' is not allowed; expected only "
+                                                               r"with --simulate"),
+])
+def test_bad_command_lines_are_refused_before_any_work(args, match):
+    with pytest.raises(cli.FlagError, match=match):
+        _cli(*args)
+
+
+def test_nobias_correction_records_the_raw_actuator_torque(capsys):
+    assert _cli("--simulate", "--joint", "hip", "--velocities", "1,3", "--nobias_correction", "--leg", "LH") == 0
+    out = capsys.readouterr().out
+    assert "bias correction off" in out and "LH_hip" in out and "fit error f1" in out
