@@ -82,9 +82,13 @@ def int_list(flag: str, values: Sequence[str], minimum: int = 1) -> list:
 def _print_help_and_exit() -> None:
     main_module = sys.modules.get("__main__")
     doc = (getattr(main_module, "__doc__", None) or "").strip()
-    if doc:
-        print(doc + "\n")
-    print(flags.FLAGS.main_module_help())
+    try:
+        if doc:
+            print(doc + "\n")
+        print(flags.FLAGS.main_module_help())
+        sys.stdout.flush()
+    except BrokenPipeError:  # `--help | head`: the reader stopped early, which is fine
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
     sys.exit(0)
 
 

@@ -7,7 +7,7 @@ import pytest
 import torch
 from torchrl.envs.utils import ExplorationType, check_env_specs, set_exploration_type
 
-from laelaps_dmc import agent, load_policy, suite
+from laelaps_dmc import agent, checkpoints, load_policy, suite
 from laelaps_dmc import policy as policy_lib
 from laelaps_dmc import torchrl_env
 from laelaps_dmc.observations import IMU_KEYS, flatten_observation
@@ -148,7 +148,6 @@ def test_policy_actions_stay_in_bounds_and_bad_files_fail_clearly(tmp_path):
 def test_replay_undo_log_restores_a_wrapped_buffer(tmp_path):
     """A kill between buffer writes and the next checkpoint: the resumed buffer equals the checkpoint's."""
     from tensordict import TensorDict
-    from laelaps_dmc import train
 
     def rows(start, n):
         return TensorDict({"observation": torch.arange(start, start + n, dtype=torch.float32)[:, None].expand(n, 3),
@@ -159,13 +158,13 @@ def test_replay_undo_log_restores_a_wrapped_buffer(tmp_path):
     rb.extend(rows(0, 8))
     rb.extend(rows(8, 6))  # wrapped: cursor 4
     expected = rb[:].select("observation", ("next", "reward")).clone()
-    state = train.replay_state(rb, window=5, scratch_dir=scratch)
+    state = checkpoints.replay_state(rb, window=5, scratch_dir=scratch)
     torch.save(state, tmp_path / "state.pt")
     rb.extend(rows(100, 5))  # written after the checkpoint, then "killed"
     del rb
     state = torch.load(tmp_path / "state.pt", weights_only=True)
     fresh = agent.make_replay_buffer(10, 4, scratch_dir=scratch, existing=True)
-    train.restore_replay(fresh, state, scratch)
+    checkpoints.restore_replay(fresh, state, scratch)
     assert len(fresh) == 10 and fresh._writer._cursor == 4  # pylint: disable=protected-access
     got = fresh[:].select("observation", ("next", "reward"))
     assert (got == expected).all()
