@@ -8,7 +8,6 @@ _os.environ.setdefault("MUJOCO_GL", "egl")
 from laelaps_dmc.drivetrain import ActuationUnit, Drivetrain, load_drivetrain  # noqa: E402
 from laelaps_dmc.robot import LEGS, Laelaps  # noqa: E402
 from laelaps_dmc.arenas import Floor, Treadmill  # noqa: E402
-from laelaps_dmc import gymnasium_envs as _gymnasium_envs  # noqa: E402,F401  (gymnasium ids, if installed)
 
 __version__ = "0.1.0"
 
@@ -20,3 +19,5 @@ def load_policy(path, device="cpu"):
 
 
 __all__ = ["ActuationUnit", "Drivetrain", "Floor", "LEGS", "Laelaps", "Treadmill", "load_drivetrain", "load_policy"]
+
+from laelaps_dmc import gymnasium_envs as _gymnasium_envs  # noqa: E402,F401  (last: gymnasium ids, if installed)

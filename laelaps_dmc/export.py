@@ -12,7 +12,7 @@ The ONNX graph is the deterministic policy of `laelaps_dmc.load_policy`, end to 
 
 The graph is written with `onnx.helper` from the weights in the policy file (Gemm + activation per layer, then
 Slice, Tanh, Mul, Add, Max, Min), so no torch exporter (and no onnxscript) is involved and the graph is the same
-whatever the torch version. Opset 17 and IR version 8 load in onnxruntime >= 1.14, Python or C++.
+whatever the torch version. Opset 17 and IR version 8 load in onnxruntime 1.12 and later, Python or C++.
 
 After writing, the tool runs the file in onnxruntime on `--check_samples` random observations and compares it with
 `load_policy` (maximum absolute difference must be <= `--tolerance` metres); without onnxruntime it says the check
@@ -32,7 +32,7 @@ from laelaps_dmc import cli
 from laelaps_dmc.policy import Policy, load_policy
 
 INPUT_NAME, OUTPUT_NAME = "observation", "action"
-#: Opset and IR version: old enough for the onnxruntime of a robot's Linux image (1.14, 2023), new enough for Gemm
+#: Opset and IR version: old enough for the onnxruntime of a robot's Linux image (1.12 and later), new enough for Gemm
 #: broadcasting and Slice with tensor inputs.
 OPSET, IR_VERSION = 17, 8
 #: Default check tolerance [m]: float32 arithmetic against load_policy's float64 tanh map (errors are ~1e-8 m).
