@@ -4,15 +4,25 @@ The arena contract (`TrottingArena`), in the manner of dm_control's locomotion a
   * `ground_height(x, y)`: the height of the walking surface under a point [m] (spawning and the fall test use it);
   * `progress_offset(physics)`: how far the ground surface has carried the robot backward [m] (a treadmill's belt
     travel, 0 on fixed ground), added to the trunk's x so progress is measured relative to the surface;
+  * `track_position(physics, xpos)`: the trunk's (progress, lateral) coordinates [m] along the walking surface
+    (the default adds `progress_offset` to x; on a slope, progress is measured along the incline);
+  * `inclination`: the mean surface's rise along +x [rad] (0 on level ground): the robot spawns pitched with it and
+    the fall test measures pitch relative to it;
   * `on_track(physics, xy)`: whether the trunk is still over the walkable area;
   * `control_tick(physics)`: a hook at every 500 Hz control tick, for surfaces that move (the belt);
   * `regenerate(random_state)`: a new episode's geometry (called by `initialize_episode_mjcf`); an arena whose
     regeneration changes the MJCF says so with `recompile_on_regenerate`, and the environment then recompiles
     every episode.
+
+Arenas: `Floor` (the paper's level ground), `Treadmill` (the CSL set-up), and beyond the paper `Slope` (an incline,
+as in Mastrogeorgiou et al., IROS 2020) and `RoughFloor` (a heightfield redrawn every episode).
 """
 
 from __future__ import annotations
 
+from typing import Tuple
+
+import mujoco
 import numpy as np
 from dm_control import composer
 
@@ -23,6 +33,11 @@ from laelaps_dmc import scene
 GROUND_FRICTION = scene.ground_friction()
 #: Treadmill belt speeds accepted [m/s]: Laelaps II trots at 0.2-0.5 m/s; above 2 m/s it could not keep up.
 MAX_BELT_SPEED = 2.0
+#: Steepest incline accepted by `Slope` [deg]: beyond the 15 deg of Mastrogeorgiou et al. (IROS 2020), well short of
+#: the 45 deg where friction 1.0 can no longer hold a standing robot (tan 45 deg = 1).
+MAX_SLOPE_DEG = 25.0
+#: Largest `RoughFloor` amplitude accepted [m]: 2.5 times the planner's toe clearance b = 0.04 m.
+MAX_ROUGH_AMPLITUDE = 0.10
 
 
 def _add_visual_assets(mjcf_root):
@@ -77,6 +92,18 @@ class TrottingArena(composer.Arena):
     def progress_offset(self, physics) -> float:
         """Distance the ground surface has moved backward (-x) since the episode start [m]; 0 on fixed ground."""
         return 0.0
+
+    @property
+    def inclination(self) -> float:
+        """Rise of the mean walking surface along +x [rad]; 0 on level ground, negative downhill."""
+        return 0.0
+
+    def track_position(self, physics, xpos) -> Tuple[float, float]:
+        """The trunk position `xpos` (world, 3,) as (progress, lateral) [m] relative to the walking surface.
+
+        Progress is x plus `progress_offset` (a belt's travel); y is lateral.
+        """
+        return float(xpos[0] + self.progress_offset(physics)), float(xpos[1])
 
     def on_track(self, physics, xy) -> bool:
         """Whether a point (x, y) [m] is over the walkable area."""
@@ -214,3 +241,156 @@ class Treadmill(TrottingArena):
         """Whether a point (x, y) [m] lies over the deck."""
         x, y = xy
         return abs(x) <= self._deck_length / 2 and abs(y) <= self._deck_width / 2
+
+
+class Slope(TrottingArena):
+    """An incline through the origin that rises along +x at `slope` degrees (negative: downhill).
+
+    The plane is the Floor's, rotated by -slope about y, so its normal is (-sin theta, 0, cos theta); its height is
+    x tan(theta). Progress is measured along the incline: the trunk's projection onto the unit vector
+    (cos theta, 0, sin theta) (`track_position`).
+
+    Args:
+      slope: inclination [deg] in [-`MAX_SLOPE_DEG`, `MAX_SLOPE_DEG`]; positive is uphill toward the goal (+x).
+    """
+
+    def _build(self, name: str = "slope", slope: float = 6.0, size=(20.0, 20.0)):
+        super()._build(name=name)
+        self._slope_deg = _check_number("Slope", "slope", slope, -MAX_SLOPE_DEG, MAX_SLOPE_DEG)
+        self._theta = float(np.deg2rad(self._slope_deg))
+        self._size = tuple(float(s) for s in size)
+        material = _add_visual_assets(self._mjcf_root)
+        self._ground_geom = self._mjcf_root.worldbody.add(
+            "geom", type="plane", name="ground", material=material, size=list(self._size) + [0.25],
+            quat=[np.cos(-self._theta / 2), 0, np.sin(-self._theta / 2), 0], friction=GROUND_FRICTION,
+            contype=0, conaffinity=1)
+        self._add_top_camera(centre_x=0.0, half_extent=max(self._size) / 2)
+
+    @property
+    def slope(self) -> float:
+        """Inclination [deg], positive uphill along +x."""
+        return self._slope_deg
+
+    @property
+    def inclination(self) -> float:
+        return self._theta
+
+    @property
+    def ground_geoms(self):
+        return (self._ground_geom,)
+
+    def ground_height(self, x: float, y: float) -> float:
+        return float(x * np.tan(self._theta))
+
+    def track_position(self, physics, xpos) -> Tuple[float, float]:
+        """(distance along the incline, lateral) [m]: the trunk projected onto the slope's direction."""
+        return float(xpos[0] * np.cos(self._theta) + xpos[2] * np.sin(self._theta)), float(xpos[1])
+
+
+class RoughFloor(TrottingArena):
+    """Rough ground: a heightfield of smooth random bumps, redrawn every episode from the episode's random state.
+
+    The heights are Gaussian noise low-pass filtered (a Gaussian kernel of `correlation_length` in the Fourier
+    domain), scaled so the largest |height| is `amplitude`, and faded to 0 within `flat_radius` of the spawn point
+    (the origin) over one more correlation length, so the home stance starts on level ground.
+
+    The terrain is drawn in `regenerate` (called from `initialize_episode_mjcf`) and written into
+    `physics.model.hfield_data` in `initialize_episode`, with no recompile: MuJoCo's collision reads the data at
+    run time, and the new data is uploaded to a renderer's context when one exists.
+
+    Args:
+      amplitude: largest |height| of the bumps [m], in (0, `MAX_ROUGH_AMPLITUDE`].
+      correlation_length: width of the bumps' smoothing kernel [m], >= 2 grid cells.
+      size: (length, width) of the field [m]; it spans x from -1 m (behind the spawn point) and |y| <= width / 2.
+      resolution: grid spacing [m].
+      flat_radius: radius of the level patch around the spawn point [m].
+    """
+
+    def _build(self, name: str = "rough", amplitude: float = 0.02, correlation_length: float = 0.15,
+               size=(8.0, 4.0), resolution: float = 0.04, flat_radius: float = 0.5):
+        super()._build(name=name)
+        self._amplitude = _check_number("RoughFloor", "amplitude", amplitude, 0.0, MAX_ROUGH_AMPLITUDE,
+                                        low_open=True)
+        self._resolution = _check_number("RoughFloor", "resolution", resolution, 0.0, 0.5, low_open=True)
+        self._correlation_length = _check_number("RoughFloor", "correlation_length", correlation_length,
+                                                 2 * self._resolution, 2.0)
+        self._flat_radius = _check_number("RoughFloor", "flat_radius", flat_radius, 0.0, 2.0)
+        length, width = (_check_number("RoughFloor", f"size[{i}]", v, 2.0, 40.0) for i, v in enumerate(size))
+        self._half = (length / 2, width / 2)
+        self._centre_x = length / 2 - 1.0
+        self._ncol = int(round(length / self._resolution)) + 1  # along x
+        self._nrow = int(round(width / self._resolution)) + 1   # along y
+        material = _add_visual_assets(self._mjcf_root)
+        # Elevation data in [0, 1] scales to [0, 2 amplitude]; the geom sits amplitude lower, so heights lie in
+        # [-amplitude, amplitude] around z = 0.
+        self._hfield = self._mjcf_root.asset.add(
+            "hfield", name="terrain", nrow=self._nrow, ncol=self._ncol,
+            size=[self._half[0], self._half[1], 2 * self._amplitude, 0.1])
+        self._ground_geom = self._mjcf_root.worldbody.add(
+            "geom", type="hfield", name="ground", hfield=self._hfield, material=material,
+            pos=[self._centre_x, 0, -self._amplitude], friction=GROUND_FRICTION, contype=0, conaffinity=1)
+        self._add_top_camera(centre_x=self._centre_x, half_extent=self._half[0] + 0.5)
+        self._heights = np.zeros((self._nrow, self._ncol))
+
+    @property
+    def amplitude(self) -> float:
+        """Largest |height| of the terrain [m]."""
+        return self._amplitude
+
+    @property
+    def ground_geoms(self):
+        return (self._ground_geom,)
+
+    @property
+    def heights(self) -> np.ndarray:
+        """(nrow, ncol) terrain heights [m] of this episode; row i at y = -width/2 + i * resolution, column j at
+        x = -1 m + j * resolution."""
+        return self._heights.copy()
+
+    def regenerate(self, random_state) -> None:
+        """Draws this episode's heights from `random_state` (the same state gives the same terrain)."""
+        noise = random_state.standard_normal((self._nrow, self._ncol))
+        fy = np.fft.fftfreq(self._nrow, d=self._resolution)[:, None]
+        fx = np.fft.rfftfreq(self._ncol, d=self._resolution)[None, :]
+        kernel = np.exp(-0.5 * (2 * np.pi * self._correlation_length) ** 2 * (fx ** 2 + fy ** 2))
+        field = np.fft.irfft2(np.fft.rfft2(noise) * kernel, s=noise.shape)
+        field -= field.mean()
+        field *= self._amplitude / np.max(np.abs(field))
+        x, y = self._grid()
+        r = np.hypot(x[None, :], y[:, None])
+        ramp = np.clip((r - self._flat_radius) / self._correlation_length, 0.0, 1.0)
+        self._heights = field * ramp * ramp * (3 - 2 * ramp)  # smoothstep: no kink at the patch's edge
+
+    def _grid(self):
+        x = self._centre_x - self._half[0] + self._resolution * np.arange(self._ncol)
+        y = -self._half[1] + self._resolution * np.arange(self._nrow)
+        return x, y
+
+    def initialize_episode(self, physics, random_state):
+        hfield = physics.bind(self._hfield)
+        start = int(physics.model.hfield_adr[hfield.element_id])
+        data = (self._heights + self._amplitude) / (2 * self._amplitude)
+        physics.model.hfield_data[start:start + data.size] = data.ravel()
+        # A renderer keeps its own copy of the heightfield. `_contexts` (not `contexts`, which would create a GL
+        # context at every reset of an unrendered environment) says whether one exists.
+        if getattr(physics, "_contexts", None):
+            with physics.contexts.gl.make_current() as ctx:
+                ctx.call(mujoco.mjr_uploadHField, physics.model.ptr, physics.contexts.mujoco.ptr,
+                         hfield.element_id)
+
+    def ground_height(self, x: float, y: float) -> float:
+        """Bilinear interpolation of the grid heights [m]; MuJoCo's triangles differ from it by well under a
+        millimetre on bumps of `correlation_length` >= 2 cells."""
+        x0 = self._centre_x - self._half[0]
+        u = np.clip((x - x0) / self._resolution, 0, self._ncol - 1)
+        v = np.clip((y + self._half[1]) / self._resolution, 0, self._nrow - 1)
+        j, i = min(int(u), self._ncol - 2), min(int(v), self._nrow - 2)
+        fu, fv = u - j, v - i
+        h = self._heights
+        return float((1 - fv) * ((1 - fu) * h[i, j] + fu * h[i, j + 1]) + fv * ((1 - fu) * h[i + 1, j] + fu * h[i + 1, j + 1]))
+
+    def on_track(self, physics, xy) -> bool:
+        """Whether (x, y) [m] lies over the heightfield, 0.5 m clear of its edges (the legs reach 0.4 m)."""
+        x, y = xy
+        margin = 0.5
+        return abs(x - self._centre_x) <= self._half[0] - margin and abs(y) <= self._half[1] - margin

@@ -38,15 +38,33 @@ ACTION_NAMES = tuple(f"{leg}/{p}" for leg in LEGS for p in ("x0", "y0", "a"))
 DEFAULT_KP = (2000.0, 2000.0)
 DEFAULT_KV = (40.0, 60.0)
 
+#: The PV gains as actions (task trot_energy_gains, the paper's future work): (Kp, Kv) of the hips, then of the
+#: knees, appended to the eq. (10) action.
+GAIN_NAMES = ("hip/kp", "hip/kv", "knee/kp", "knee/kv")
+#: Gain bounds [N m/rad, N m s/rad, N m/rad, N m s/rad]: at every corner of this box (and 12 points inside) the
+#: nominal trot ran 10 s without a fall, toe tracking RMS <= 13.6 mm and max <= 41 mm over t in (1, 10] s
+#: (BUILD_NOTES.md, "Beyond the paper", the gain box). Outside it: hip Kv 5 at Kp 5000 and knee Kv 20 at Kp 3000
+#: oscillate (max error > 100 mm); knee Kp 300 tracks at 20-36 mm RMS.
+GAIN_LOWER = np.array([600.0, 20.0, 600.0, 60.0])
+GAIN_UPPER = np.array([5000.0, 120.0, 5000.0, 180.0])
+GAIN_ACTION_NAMES = ACTION_NAMES + GAIN_NAMES
+GAIN_ACTION_LOWER = np.concatenate([ACTION_LOWER, GAIN_LOWER])
+GAIN_ACTION_UPPER = np.concatenate([ACTION_UPPER, GAIN_UPPER])
 
-def validate_action(action, lower=ACTION_LOWER, upper=ACTION_UPPER) -> np.ndarray:
-    """Checks shape (12,) and finiteness (naming the bad entries) and clips to the eq. (10) bounds."""
+
+def validate_action(action, lower=ACTION_LOWER, upper=ACTION_UPPER, names=ACTION_NAMES) -> np.ndarray:
+    """Checks shape (len(names),) and finiteness (naming the bad entries) and clips to [lower, upper].
+
+    The default is the eq. (10) action (12,); `GAIN_ACTION_*` describe the 16-number action with the PV gains.
+    """
     action = np.asarray(action, dtype=float)
-    if action.shape != (12,):
-        raise ValueError(f"action has shape {action.shape}; expected (12,): (x0, y0, a) for each of {LEGS}")
+    n = len(names)
+    if action.shape != (n,):
+        layout = f"(x0, y0, a) for each of {LEGS}" + (", then " + ", ".join(names[12:]) if n > 12 else "")
+        raise ValueError(f"action has shape {action.shape}; expected ({n},): {layout}")
     bad = ~np.isfinite(action)
     if bad.any():
-        entries = ", ".join(f"{ACTION_NAMES[i]}={action[i]}" for i in np.flatnonzero(bad))
+        entries = ", ".join(f"{names[i]}={action[i]}" for i in np.flatnonzero(bad))
         raise ValueError(f"action has non-finite entries: {entries}")
     return np.clip(action, lower, upper)
 
@@ -99,15 +117,24 @@ class TrotController:
     """
 
     def __init__(self, planner: TrotPlanner, kp, kv, torque_limit, pv_timestep: float, ticks_per_step: int):
-        kp, kv = per_actuator(kp), per_actuator(kv)
-        if not (np.all(np.isfinite(kp)) and np.all(kp > 0) and np.all(np.isfinite(kv)) and np.all(kv >= 0)):
-            raise ValueError(f"PV gains kp={kp[:2].tolist()} must be > 0 and kv={kv[:2].tolist()} >= 0 (hip, knee)")
         self.planner = planner
-        self.kp, self.kv = kp, kv
+        self.set_gains(kp, kv)
         self.torque_limit = np.asarray(torque_limit, float)
         self.pv_timestep = float(pv_timestep)
         self.ticks_per_step = int(ticks_per_step)
         self._tau = np.zeros(8)
+
+    def set_gains(self, kp, kv) -> None:
+        """Sets the PV stiffness [N m/rad] and damping [N m s/rad], (hip, knee) pairs or scalars, from now on."""
+        kp, kv = per_actuator(kp), per_actuator(kv)
+        if not (np.all(np.isfinite(kp)) and np.all(kp > 0) and np.all(np.isfinite(kv)) and np.all(kv >= 0)):
+            raise ValueError(f"PV gains kp={kp[:2].tolist()} must be > 0 and kv={kv[:2].tolist()} >= 0 (hip, knee)")
+        self.kp, self.kv = kp, kv
+
+    @property
+    def gains(self):
+        """The PV gains in use, (kp_hip, kv_hip, kp_knee, kv_knee) [N m/rad, N m s/rad, N m/rad, N m s/rad]."""
+        return float(self.kp[0]), float(self.kv[0]), float(self.kp[1]), float(self.kv[1])
 
     def home_pose(self, action=HOME_LEG_ACTION):
         """(q_hip, q_arm, toe_y) per leg at planner time 0 for a per-leg (x0, y0, a) `action` [rad, rad, m]."""

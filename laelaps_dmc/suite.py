@@ -9,35 +9,54 @@ Tasks of the domain "laelaps" (paper section 4 compares the first four):
   * trot_mech_energy      - the energy term with the mechanical actuation energy E_act only ("similar approaches");
   * trot_joint_accel      - a joint-acceleration penalty in place of the energy term (the paper's refs [3], [8]);
   * treadmill_trot_energy - trot_energy on the Treadmill arena, distances relative to the belt surface.
+Beyond the paper (`EXTRA_TASKS`), each with trot_energy's reward and observations:
+  * trot_energy_gains     - the action also sets the PV gains: (Kp, Kv) of the hips and of the knees, 16 numbers
+                            (the paper's future work; `tasks.GainTrot`);
+  * slope_trot_energy     - on an incline of `slope` degrees (default 6, positive uphill), progress and CoT along it
+                            (`arenas.Slope`, `tasks.SlopeTrot`);
+  * rough_trot_energy     - on a heightfield of bumps up to `amplitude` metres (default 0.02), redrawn every episode
+                            from the episode's random state (`arenas.RoughFloor`).
 """
 
 from __future__ import annotations
 
 from typing import Any, Mapping, Optional
 
-from laelaps_dmc.arenas import Floor, Treadmill
+import collections
+
+from laelaps_dmc.arenas import Floor, RoughFloor, Slope, Treadmill
 from laelaps_dmc.config import TaskConfig
 from laelaps_dmc.environment import LaelapsEnvironment
 from laelaps_dmc.robot import Laelaps
-from laelaps_dmc.tasks import Trot
+from laelaps_dmc.tasks import GainTrot, SlopeTrot, Trot
 
 DOMAIN = "laelaps"
 
-#: Task name -> (reward variant of `laelaps_dmc.rewards.REWARDS`, arena class).
+#: One task: the reward variant (`laelaps_dmc.rewards.REWARDS`), the arena class and the Task class.
+_Entry = collections.namedtuple("_Entry", ("reward", "arena", "task"))
+#: Task name -> (reward, arena class, Task class).
 _TASKS = {
-    "trot": ("progress", Floor),
-    "trot_energy": ("energy_total", Floor),
-    "trot_mech_energy": ("energy_mechanical", Floor),
-    "trot_joint_accel": ("joint_accel", Floor),
-    "treadmill_trot_energy": ("energy_total", Treadmill),
+    "trot": _Entry("progress", Floor, Trot),
+    "trot_energy": _Entry("energy_total", Floor, Trot),
+    "trot_mech_energy": _Entry("energy_mechanical", Floor, Trot),
+    "trot_joint_accel": _Entry("joint_accel", Floor, Trot),
+    "treadmill_trot_energy": _Entry("energy_total", Treadmill, Trot),
+    "trot_energy_gains": _Entry("energy_total", Floor, GainTrot),
+    "slope_trot_energy": _Entry("energy_total", Slope, SlopeTrot),
+    "rough_trot_energy": _Entry("energy_total", RoughFloor, Trot),
 }
-_ARENA_KWARGS = {Floor: (), Treadmill: ("belt_speed", "deck_length", "deck_width", "deck_height")}
+_ARENA_KWARGS = {Floor: (), Treadmill: ("belt_speed", "deck_length", "deck_width", "deck_height"),
+                 Slope: ("slope",), RoughFloor: ("amplitude", "correlation_length")}
 _ROBOT_KWARGS = ("drivetrain", "ankle_preload", "total_mass")
+_EXTRA = ("trot_energy_gains", "slope_trot_energy", "rough_trot_energy")
 
-#: (domain, task) pairs, as in dm_control.suite.
-ALL_TASKS = tuple((DOMAIN, task) for task in _TASKS)
+#: (domain, task) pairs of the paper's set-ups (level ground and the treadmill).
+ALL_TASKS = tuple((DOMAIN, task) for task in _TASKS if task not in _EXTRA)
 #: The tasks of the paper's comparison (level ground).
 BENCHMARKING = tuple((DOMAIN, task) for task in ("trot", "trot_energy", "trot_mech_energy", "trot_joint_accel"))
+#: Beyond the paper: the PV gains in the action, a slope, rough ground.
+EXTRA_TASKS = tuple((DOMAIN, task) for task in _EXTRA)
+#: Every task name, the paper's and the extra ones (what `load` accepts).
 TASKS_BY_DOMAIN = {DOMAIN: tuple(_TASKS)}
 
 
@@ -61,7 +80,8 @@ def build_task(task_name: str, **task_kwargs) -> Trot:
     """The Task of `task_name`, with robot, arena and task (`TaskConfig`) arguments in `task_kwargs`."""
     _check_names(DOMAIN, task_name)
     task_kwargs = dict(task_kwargs)
-    arena_cls = _TASKS[task_name][1]
+    entry = _TASKS[task_name]
+    arena_cls = entry.arena
     all_arena_kwargs = {k for names in _ARENA_KWARGS.values() for k in names}
     arena_kwargs = {k: task_kwargs.pop(k) for k in _ARENA_KWARGS[arena_cls] if k in task_kwargs}
     wrong_arena = sorted(all_arena_kwargs & set(task_kwargs))
@@ -69,7 +89,7 @@ def build_task(task_name: str, **task_kwargs) -> Trot:
         raise ValueError(f"{wrong_arena} do not apply to {task_name!r} (its arena is {arena_cls.__name__})")
     robot_kwargs = {k: task_kwargs.pop(k) for k in _ROBOT_KWARGS if k in task_kwargs}
     config = task_config(task_name, **task_kwargs)
-    return Trot(config=config, arena=arena_cls(**arena_kwargs), robot=Laelaps(**robot_kwargs))
+    return entry.task(config=config, arena=arena_cls(**arena_kwargs), robot=Laelaps(**robot_kwargs))
 
 
 def load(domain_name: str, task_name: str, task_kwargs: Optional[Mapping[str, Any]] = None,
@@ -81,8 +101,9 @@ def load(domain_name: str, task_name: str, task_kwargs: Optional[Mapping[str, An
       task_name: one of `TASKS_BY_DOMAIN["laelaps"]`.
       task_kwargs: `TaskConfig` fields (reward weights w_x, w_y, w_en, w_acc, eps; gait T_sw, T_st, b; gains kp,
         kv; rates; goal_distance; time_limit; ...), robot arguments (`drivetrain`: a mapping or a JSON file from
-        `identify_friction`; `ankle_preload`; `total_mass`), treadmill arguments (`belt_speed`, ...), and `random`
-        (seed or `np.random.RandomState`), as in dm_control.suite.
+        `identify_friction`; `ankle_preload`; `total_mass`), arena arguments (treadmill: `belt_speed`, ...; slope:
+        `slope` [deg]; rough: `amplitude` [m], `correlation_length` [m]), and `random` (seed or
+        `np.random.RandomState`), as in dm_control.suite.
       environment_kwargs: `LaelapsEnvironment` arguments (e.g. `fast_path`, `time_limit`).
       visualize_reward: accepted for dm_control.suite compatibility; unused.
     """

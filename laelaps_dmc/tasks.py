@@ -16,17 +16,19 @@ from __future__ import annotations
 import types
 from typing import Optional
 
+import mujoco
 import numpy as np
 from dm_control import composer
 from dm_control.composer.observation import observable
 from dm_env import specs
 
+from laelaps_dmc import energy as energy_lib
 from laelaps_dmc import metrics as metrics_lib
 from laelaps_dmc import rewards, scene
 from laelaps_dmc.arenas import Floor, TrottingArena
 from laelaps_dmc.config import TaskConfig
-from laelaps_dmc.controller import (ACTION_LOWER, ACTION_NAMES, ACTION_UPPER, NOMINAL_LEG_ACTION, TrotController,
-                                    validate_action)
+from laelaps_dmc.controller import (ACTION_LOWER, ACTION_NAMES, ACTION_UPPER, GAIN_ACTION_LOWER, GAIN_ACTION_NAMES,
+                                    GAIN_ACTION_UPPER, NOMINAL_LEG_ACTION, TrotController, validate_action)
 from laelaps_dmc.energy import EnergyMeter
 from laelaps_dmc.robot import ACTUATOR_JOINT_TYPES, Laelaps, quat_to_rpy
 
@@ -47,7 +49,8 @@ class Trot(composer.Task):
                  robot: Optional[Laelaps] = None):
         self._config = config if config is not None else TaskConfig()
         self._reward_fn = rewards.get(self._config.reward)
-        self._metric_keys = metrics_lib.task_metric_keys(rewards.channels(self._config.reward))
+        self._metric_keys = metrics_lib.task_metric_keys(rewards.channels(self._config.reward)) + tuple(
+            m.name for m in self.extra_metrics)
         self._arena = arena if arena is not None else Floor()
         self._robot = robot if robot is not None else Laelaps()
         self._arena.add_free_entity(self._robot)
@@ -147,6 +150,9 @@ class Trot(composer.Task):
         """Read-only mapping of the episode's and the last agent step's numbers (`laelaps_dmc.metrics`)."""
         return self._metrics
 
+    #: Task-specific metrics beyond the schema (`metrics_lib.Metric`s), after the reward channels in `metrics`.
+    extra_metrics = ()
+
     @property
     def last_action(self) -> np.ndarray:
         """The (clipped) action of the current agent step."""
@@ -187,7 +193,16 @@ class Trot(composer.Task):
         height = self._arena.ground_height(0.0, 0.0) + scene.home_height()
         noise = self._config.init_yaw_noise
         yaw = random_state.uniform(-noise, noise) if noise else 0.0
-        self._robot.set_pose(physics, position=[0.0, 0.0, height], quaternion=[np.cos(yaw / 2), 0, 0, np.sin(yaw / 2)])
+        position, quaternion = [0.0, 0.0, height], [np.cos(yaw / 2), 0, 0, np.sin(yaw / 2)]
+        theta = self._arena.inclination
+        if theta:  # on an incline: the home stance pitched with the surface, home_height along its normal
+            position = [-scene.home_height() * np.sin(theta), 0.0,
+                        self._arena.ground_height(0.0, 0.0) + scene.home_height() * np.cos(theta)]
+            pitch = np.array([np.cos(-theta / 2), 0.0, np.sin(-theta / 2), 0.0])  # -theta about y: nose up hill
+            pitched = np.empty(4)
+            mujoco.mju_mulQuat(pitched, pitch, np.asarray(quaternion, float))  # yaw first, then the pitch
+            quaternion = pitched
+        self._robot.set_pose(physics, position=position, quaternion=quaternion)
         self._robot.set_velocity(physics, velocity=np.zeros(3), angular_velocity=np.zeros(3))
         physics.bind(self._home_joints).qvel = 0.0
         physics.bind(self._robot.actuators).ctrl = 0.0
@@ -204,12 +219,17 @@ class Trot(composer.Task):
         m["cost_of_transport"] = metrics_lib.COT_UNDEFINED
         m["max_abs_yaw"] = self._max_abs_yaw
         m["lateral_position"] = float(physics.bind(self._robot.trunk).xpos[1])
+        m.update(self._extra_metric_values(physics, None))
         return m
 
+    def _extra_metric_values(self, physics, step: Optional[rewards.StepRecord]) -> dict:
+        """Values of `extra_metrics`: after a reset (`step` None) and after every agent step."""
+        return {}
+
     def _position(self, physics):
-        """Trunk (x, y) [m] relative to the ground surface: x adds the arena's progress offset (belt travel)."""
-        xpos = physics.bind(self._robot.trunk).xpos
-        return float(xpos[0] + self._arena.progress_offset(physics)), float(xpos[1])
+        """Trunk (progress, lateral) [m] relative to the ground surface (`TrottingArena.track_position`: x plus a
+        belt's travel; the distance along an incline)."""
+        return self._arena.track_position(physics, physics.bind(self._robot.trunk).xpos)
 
     def validate_action(self, action) -> np.ndarray:
         """Checks shape and finiteness and clips to the action bounds (eq. 10 order)."""
@@ -217,11 +237,12 @@ class Trot(composer.Task):
 
     # --- one agent step ---------------------------------------------------------------------------------------------
     def before_step(self, physics, action, random_state):
-        self._action = validate_action(action)
+        self._action = self.validate_action(action)
         if self._x_start is None:
             self._x_start, _ = self._position(physics)
+            self._z_start = float(physics.bind(self._robot.trunk).xpos[2])
         self._x_prev, self._y_prev = self._position(physics)
-        self._targets = self._controller.plan(self._tick_count, self._action)
+        self._targets = self._controller.plan(self._tick_count, self._action[:12])
         self._tick = 0
         self._substep = 0
 
@@ -264,6 +285,7 @@ class Trot(composer.Task):
         self._max_abs_yaw = max(self._max_abs_yaw, abs(float(yaw)))
         ground = self._arena.ground_height(trunk_xpos[0], trunk_xpos[1])
         angle = self._config.fall_angle
+        pitch = pitch + self._arena.inclination  # relative to the surface (nose up an incline is pitch -theta)
         fallen = trunk_xpos[2] - ground < self._config.fall_height or abs(roll) > angle or abs(pitch) > angle
         return bool(fallen or not self._arena.on_track(physics, trunk_xpos[:2]))
 
@@ -282,6 +304,7 @@ class Trot(composer.Task):
             "reward": self._reward,
         }
         out.update({metrics_lib.REWARD_CHANNEL_PREFIX + k: v for k, v in channels.items()})
+        out.update(self._extra_metric_values(physics, step))
         return out
 
     def get_reward(self, physics):
@@ -294,3 +317,89 @@ class Trot(composer.Task):
 
     def should_terminate_episode(self, physics):
         return self._failed or self._reached_goal
+
+
+#: The gains `GainTrot` reports, in its action's order (`controller.GAIN_NAMES`).
+GAIN_METRICS = (
+    metrics_lib.Metric("step_kp_hip", "N m/rad", "PV stiffness of the hips during the last agent step"),
+    metrics_lib.Metric("step_kv_hip", "N m s/rad", "PV damping of the hips during the last agent step"),
+    metrics_lib.Metric("step_kp_knee", "N m/rad", "PV stiffness of the knees during the last agent step"),
+    metrics_lib.Metric("step_kv_knee", "N m s/rad", "PV damping of the knees during the last agent step"),
+)
+
+
+class GainTrot(Trot):
+    """`Trot` whose action also sets the PV gains (the paper's future work): eq. (10)'s 12 numbers, then (Kp, Kv)
+    of the hips and (Kp, Kv) of the knees, 16 numbers within `controller.GAIN_ACTION_LOWER` / `_UPPER`.
+
+    The gains act from the step's first control tick to its last; each episode starts with `config.kp`, `config.kv`
+    (the metrics after a reset report them). The gains in use are the metrics `GAIN_METRICS`.
+    """
+
+    extra_metrics = GAIN_METRICS
+
+    def action_spec(self, physics):
+        return specs.BoundedArray(shape=(16,), dtype=np.float64, minimum=GAIN_ACTION_LOWER,
+                                  maximum=GAIN_ACTION_UPPER, name="\t".join(GAIN_ACTION_NAMES))
+
+    def validate_action(self, action) -> np.ndarray:
+        """Checks shape (16,) and finiteness and clips to the gait and gain bounds."""
+        return validate_action(action, GAIN_ACTION_LOWER, GAIN_ACTION_UPPER, GAIN_ACTION_NAMES)
+
+    @property
+    def nominal_action(self) -> np.ndarray:
+        """The nominal gait with the task's configured gains (`config.kp`, `config.kv`), clipped to the bounds."""
+        (kp_hip, kp_knee), (kv_hip, kv_knee) = self._config.kp, self._config.kv
+        gains = np.clip([kp_hip, kv_hip, kp_knee, kv_knee], GAIN_ACTION_LOWER[12:], GAIN_ACTION_UPPER[12:])
+        return np.concatenate([super().nominal_action, gains])
+
+    def initialize_episode(self, physics, random_state):
+        self._controller.set_gains(self._config.kp, self._config.kv)
+        super().initialize_episode(physics, random_state)
+
+    def before_step(self, physics, action, random_state):
+        super().before_step(physics, action, random_state)
+        kp_hip, kv_hip, kp_knee, kv_knee = self._action[12:]
+        self._controller.set_gains((kp_hip, kp_knee), (kv_hip, kv_knee))
+
+    def _extra_metric_values(self, physics, step):
+        return {m.name: g for m, g in zip(GAIN_METRICS, self._controller.gains)}
+
+
+#: What `SlopeTrot` adds: the potential energy the climb stored, and the CoT without it.
+SLOPE_METRICS = (
+    metrics_lib.Metric("height_gain", "m", "rise of the trunk since the episode start (world z; negative "
+                       "downhill)"),
+    metrics_lib.Metric("cost_of_transport_net", "1", "(E_tot - m g height_gain) / (m g distance): the CoT "
+                       "without the potential energy gained; -1.0 when distance <= 0 (undefined)"),
+)
+
+
+class SlopeTrot(Trot):
+    """`Trot` on an incline (`arenas.Slope`): progress and CoT along the slope, plus `SLOPE_METRICS`.
+
+    The CoT is the paper's, E_tot / (m g distance) with the distance along the incline. Uphill part of E_tot is
+    stored as potential energy m g height_gain; `cost_of_transport_net` takes it out (downhill it adds the released
+    energy, which the actuators absorb: eq. (6) counts braking power |P| too, and nothing is regenerated).
+    """
+
+    extra_metrics = SLOPE_METRICS
+
+    @property
+    def nominal_action(self) -> np.ndarray:
+        """The level-ground nominal gait with every ellipse centre moved by -h tan(theta) along the trunk's x
+        (h: the home trunk height), clipped to the eq. (10) bounds: the trunk's weight then falls where it falls on
+        level ground relative to the feet. Without the shift the level nominal tips over forward within 3-6 s at
+        -5 to -7 deg (BUILD_NOTES.md, "Beyond the paper")."""
+        action = super().nominal_action.reshape(4, 3)
+        action[:, 0] -= scene.home_height() * np.tan(self._arena.inclination)
+        return np.clip(action.ravel(), ACTION_LOWER, ACTION_UPPER)
+
+    def _extra_metric_values(self, physics, step):
+        if step is None:
+            return {"height_gain": 0.0, "cost_of_transport_net": metrics_lib.COT_UNDEFINED}
+        gain = float(physics.bind(self._robot.trunk).xpos[2]) - self._z_start
+        stored = self._mass * energy_lib.GRAVITY * gain  # m g dh [J]
+        return {"height_gain": gain,
+                "cost_of_transport_net": energy_lib.cost_of_transport(self._meter.episode_total - stored,
+                                                                      self._mass, step.dx_ep)}
