@@ -9,6 +9,15 @@ from laelaps_dmc.drivetrain import ActuationUnit, Drivetrain, load_drivetrain  #
 from laelaps_dmc.robot import LEGS, Laelaps  # noqa: E402
 from laelaps_dmc.arenas import Floor, Treadmill  # noqa: E402
 
+import warnings as _warnings  # noqa: E402
+
+# torchrl 0.15 warns about its own built-in weight-updater classes while it imports them (class creation inside
+# torchrl.collectors), whatever the caller uses, and dm_control's composer (imported above) shows every
+# DeprecationWarning ('always'): four lines at every training start. Filtered here, after composer's filter, so
+# that this one message is hidden and every other deprecation still shows.
+_warnings.filterwarnings("ignore", message=r"Creating \w+ which inherits from WeightUpdaterBase is deprecated",
+                         category=DeprecationWarning)
+
 __version__ = "0.1.0"
 
 

@@ -22,12 +22,12 @@ import torch
 from tensordict.nn import InteractionType, TensorDictModule
 from tensordict.nn.distributions import NormalParamExtractor
 from torch import nn, optim
-from torchrl.collectors import Collector, MultiSyncCollector
+from torchrl.collectors import Collector, MultiAsyncCollector, MultiSyncCollector
 from torchrl.data import LazyMemmapStorage, LazyTensorStorage, TensorDictReplayBuffer
 from torchrl.envs.utils import ExplorationType, set_exploration_type
-from torchrl.modules import MLP, ProbabilisticActor, ValueOperator
+from torchrl.modules import MLP, BatchRenorm1d, ProbabilisticActor, ValueOperator
 from torchrl.modules.distributions import TanhNormal
-from torchrl.objectives import SoftUpdate
+from torchrl.objectives import CrossQLoss, SoftUpdate
 from torchrl.objectives.sac import SACLoss
 
 from laelaps_dmc.policy import ACTIVATIONS
@@ -70,23 +70,52 @@ def make_actor(obs_dim: int, action_spec, hidden_sizes: Sequence[int] = (256, 25
 
 
 def make_qvalue(obs_dim: int, action_dim: int, hidden_sizes: Sequence[int] = (256, 256), activation: str = "relu",
-                device="cpu") -> ValueOperator:
-    """Q(observation, action) -> state_action_value; SACLoss makes `num_qvalue_nets` independent copies."""
-    net = MLP(in_features=obs_dim + action_dim, out_features=1, num_cells=list(hidden_sizes),
-              activation_class=_activation(activation), device=device)
+                device="cpu", norm: Optional[str] = None, dropout: Optional[float] = None,
+                batch_renorm_momentum: float = 0.01, batch_renorm_warmup: int = 10_000) -> ValueOperator:
+    """Q(observation, action) -> state_action_value; the losses make `num_qvalue_nets` independent copies.
+
+    Args:
+      norm: None (SAC), "layer" (DroQ: Linear -> Dropout -> LayerNorm -> activation, Hiraoka et al. 2022) or
+        "batch_renorm" (CrossQ: Linear -> BatchRenorm1d -> activation, Bhatt et al. 2024).
+      dropout: dropout probability after each hidden Linear (DroQ), or None.
+      batch_renorm_momentum, batch_renorm_warmup: BatchRenorm1d's running-statistics momentum and the steps before
+        its renormalisation corrections switch on.
+    """
+    widths = list(hidden_sizes)
+    if norm is None:
+        norm_class, norm_kwargs = None, None
+    elif norm == "layer":
+        norm_class, norm_kwargs = nn.LayerNorm, [{"normalized_shape": w} for w in widths]
+    elif norm == "batch_renorm":
+        norm_class = BatchRenorm1d
+        norm_kwargs = [{"num_features": w, "momentum": batch_renorm_momentum, "warmup_steps": batch_renorm_warmup}
+                       for w in widths]
+    else:
+        raise ValueError(f"unknown critic norm {norm!r}; expected None, 'layer' or 'batch_renorm'")
+    net = MLP(in_features=obs_dim + action_dim, out_features=1, num_cells=widths,
+              activation_class=_activation(activation), norm_class=norm_class, norm_kwargs=norm_kwargs,
+              dropout=dropout, device=device)
     return ValueOperator(module=net, in_keys=["action", OBSERVATION_KEY])
 
 
-def make_agent(env, hidden_sizes: Sequence[int] = (256, 256), activation: str = "relu", device="cpu"):
-    """(actor, qvalue) for a TorchRL env with a flat `observation` and a Bounded action spec."""
+def make_agent(env, hidden_sizes: Sequence[int] = (256, 256), activation: str = "relu", device="cpu",
+               critic_hidden_sizes: Optional[Sequence[int]] = None, **qvalue_kwargs):
+    """(actor, qvalue) for a TorchRL env with a flat `observation` and a Bounded action spec.
+
+    `critic_hidden_sizes` (default: `hidden_sizes`) and `qvalue_kwargs` (norm, dropout, ...) shape the critic only:
+    the actor stays a plain MLP, so every learner's policy fits the policy.pt format.
+    """
     obs_dim = int(env.observation_spec[OBSERVATION_KEY].shape[-1])
     action_spec = env.action_spec_unbatched if hasattr(env, "action_spec_unbatched") else env.action_spec
     actor = make_actor(obs_dim, action_spec, hidden_sizes, activation, device)
-    qvalue = make_qvalue(obs_dim, action_spec.shape[-1], hidden_sizes, activation, device)
+    qvalue = make_qvalue(obs_dim, action_spec.shape[-1], critic_hidden_sizes or hidden_sizes, activation, device,
+                         **qvalue_kwargs)
     with torch.no_grad(), set_exploration_type(ExplorationType.RANDOM):  # a dry run checks keys and shapes
-        td = env.fake_tensordict().to(device)
+        td = env.fake_tensordict().expand(2).to(device)  # a batch of 2: BatchRenorm1d needs a batch dimension
         actor(td)
+        qvalue.eval()  # no running-statistics update from the dry run
         qvalue(td)
+        qvalue.train()
     return actor, qvalue
 
 
@@ -104,13 +133,23 @@ def make_loss(actor, qvalue, *, gamma: float = 0.99, tau: float = 0.005, alpha_i
     return loss, SoftUpdate(loss, tau=tau)
 
 
-def make_optimizers(loss: SACLoss, lr: float = 3e-4, alpha_lr: Optional[float] = None):
+def make_crossq_loss(actor, qvalue, *, gamma: float = 0.99, alpha_init: float = 1.0, target_entropy="auto",
+                     num_qvalue_nets: int = 2, loss_function: str = "l2") -> CrossQLoss:
+    """CrossQLoss (Bhatt et al. 2024): no target networks; current and next state-actions share one critic pass."""
+    loss = CrossQLoss(actor_network=actor, qvalue_network=qvalue, num_qvalue_nets=num_qvalue_nets,
+                      loss_function=loss_function, alpha_init=alpha_init, fixed_alpha=False,
+                      target_entropy=target_entropy, action_spec=actor.spec)
+    loss.make_value_estimator(gamma=gamma)
+    return loss
+
+
+def make_optimizers(loss, lr: float = 3e-4, alpha_lr: Optional[float] = None, betas=(0.9, 0.999)):
     """Adam for the actor, for the critics and for log(alpha) (SB3 uses the same lr for all three)."""
     actor_params = list(loss.actor_network_params.flatten_keys().values())
     critic_params = list(loss.qvalue_network_params.flatten_keys().values())
-    return {"actor": optim.Adam(actor_params, lr=lr),
-            "critic": optim.Adam(critic_params, lr=lr),
-            "alpha": optim.Adam([loss.log_alpha], lr=lr if alpha_lr is None else alpha_lr)}
+    return {"actor": optim.Adam(actor_params, lr=lr, betas=betas),
+            "critic": optim.Adam(critic_params, lr=lr, betas=betas),
+            "alpha": optim.Adam([loss.log_alpha], lr=lr if alpha_lr is None else alpha_lr, betas=betas)}
 
 
 def make_replay_buffer(capacity: int = 100_000, batch_size: int = 256, scratch_dir: Optional[str] = None,
@@ -127,39 +166,58 @@ def make_replay_buffer(capacity: int = 100_000, batch_size: int = 256, scratch_d
     return TensorDictReplayBuffer(storage=storage, batch_size=batch_size, pin_memory=False, prefetch=None)
 
 
+def _ignore_stop_signals_in_worker(create_env_fn):
+    """Builds the env in a collector worker that ignores SIGINT / SIGTERM: a Ctrl-C or a `kill` of the process group
+    reaches the main process, which writes its checkpoint and shuts the workers down; a worker dying on the signal
+    first would leave the main process waiting for it."""
+    import multiprocessing
+    import signal
+    if multiprocessing.parent_process() is not None:  # only in a child process, never in the learner's
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    return create_env_fn()
+
+
 def make_collector(create_env_fn: Callable, policy, *, num_workers: int = 1, frames_per_batch: int = 10,
                    init_random_frames: int = 100, total_frames: int = -1, seed: Optional[int] = None,
-                   device="cpu", backend: str = "local"):
-    """The one collector factory: `Collector` for one env in this process, `MultiSyncCollector` for N processes.
+                   device="cpu", asynchronous: bool = False):
+    """The one collector factory.
+
+    * `Collector`: one env in this process, collection and learning alternate (the paper's SB3 loop);
+    * `MultiSyncCollector`: `num_workers` env processes step together; each batch holds all workers' steps;
+    * `MultiAsyncCollector` (`asynchronous`): the workers keep collecting while the learner updates, so both cores
+      are busy; each batch comes from one worker and the policy may lag by a batch.
+
+    Worker processes read the policy weights through an atomic shared-memory scheme: each keeps a private copy that
+    `collector.update_policy_weights_()` replaces whole, so no policy call reads a mix of two weight versions.
 
     Args:
       create_env_fn: a picklable zero-argument env factory (e.g. a `functools.partial` of `make_env`).
-      policy: the exploration policy (the actor); multi-process collectors keep their copies in sync through
-        `collector.update_policy_weights_()`.
-      num_workers: environment processes; > 1 gives a MultiSyncCollector whose batches have shape
-        (num_workers, frames_per_batch / num_workers).
+      policy: the exploration policy (the actor).
+      num_workers: environment processes (>= 1; with `asynchronous` even one worker runs in its own process).
       frames_per_batch: environment steps per batch (all workers together); must be a multiple of num_workers.
       init_random_frames: environment steps (all workers together) with uniformly random actions.
       total_frames: -1 for an endless iterator (the training loop stops it).
-      backend: "local" (the only one so far); a distributed TorchRL collector can slot in here.
     """
-    if backend != "local":
-        raise ValueError(f"collector backend {backend!r} is not implemented; use 'local'")
     if num_workers < 1:
         raise ValueError(f"num_workers={num_workers} must be >= 1")
     if frames_per_batch < num_workers or frames_per_batch % num_workers:
         raise ValueError(f"frames_per_batch={frames_per_batch} must be a positive multiple of "
                          f"num_workers={num_workers}")
-    if num_workers == 1:
+    if num_workers == 1 and not asynchronous:
         collector = Collector(create_env_fn(), policy, frames_per_batch=frames_per_batch, total_frames=total_frames,
                               init_random_frames=init_random_frames or None, device=device, env_device="cpu",
                               storing_device="cpu")
     else:
+        from torchrl.weight_update import SharedMemWeightSyncScheme
         # Each worker counts its own frames, so split the random frames between them.
         per_worker_random = math.ceil(init_random_frames / num_workers) if init_random_frames else None
-        collector = MultiSyncCollector([create_env_fn] * num_workers, policy, frames_per_batch=frames_per_batch,
-                                       total_frames=total_frames, init_random_frames=per_worker_random,
-                                       device=device, env_device="cpu", storing_device="cpu", cat_results="stack")
+        worker_fn = functools.partial(_ignore_stop_signals_in_worker, create_env_fn)
+        cls, extra = (MultiAsyncCollector, {}) if asynchronous else (MultiSyncCollector, {"cat_results": "stack"})
+        collector = cls([worker_fn] * num_workers, policy, frames_per_batch=frames_per_batch,
+                        total_frames=total_frames, init_random_frames=per_worker_random, device=device,
+                        env_device="cpu", storing_device="cpu",
+                        weight_sync_schemes={"policy": SharedMemWeightSyncScheme(atomic=True)}, **extra)
     if seed is not None:
         collector.set_seed(seed)
     return collector

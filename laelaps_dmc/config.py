@@ -174,9 +174,34 @@ class LearnerConfig:
     """Hidden layer sizes of actor and critics (SB3 default)."""
     activation: str = "relu"
     """Hidden activation: relu, tanh or elu (SB3 default ReLU)."""
+    critic_hidden_sizes: Tuple[int, ...] = ()
+    """Hidden layer sizes of the critics; empty: the same as hidden_sizes."""
+    dropout: float = 0.0
+    """Dropout probability after each hidden layer of the critics (DroQ: 0.01); 0 for none."""
+    policy_delay: int = 1
+    """Critic updates per actor (and entropy) update (CrossQ: 3)."""
+    adam_beta1: float = 0.9
+    """Adam's first-moment decay for all optimisers (CrossQ: 0.5)."""
+    batch_renorm_momentum: float = 0.01
+    """Momentum of the critics' BatchRenorm1d running statistics (CrossQ)."""
+    batch_renorm_warmup: int = 10_000
+    """Critic updates before BatchRenorm1d's renormalisation corrections switch on (CrossQ)."""
+    action_prior: str = "box"
+    """Where the policy's zero output lands: box (the middle of the eq. 10 bounds), nominal (the task's nominal
+    gait) or a gait JSON file with "action" (e.g. agents/tuned_gait/gait.json); a piecewise-affine map keeps the
+    bounds."""
 
     def __post_init__(self):
         object.__setattr__(self, "hidden_sizes", tuple(int(h) for h in self.hidden_sizes))
+        object.__setattr__(self, "critic_hidden_sizes", tuple(int(h) for h in self.critic_hidden_sizes))
+        if self.critic_hidden_sizes and min(self.critic_hidden_sizes) < 1:
+            raise ValueError(f"critic_hidden_sizes={list(self.critic_hidden_sizes)} must be positive integers")
+        if not 0.0 <= self.dropout < 1.0:
+            raise ValueError(f"dropout={self.dropout!r} must lie in [0, 1)")
+        if int(self.policy_delay) != self.policy_delay or self.policy_delay < 1:
+            raise ValueError(f"policy_delay={self.policy_delay!r} must be an integer >= 1")
+        if not 0.0 <= self.adam_beta1 < 1.0:
+            raise ValueError(f"adam_beta1={self.adam_beta1!r} must lie in [0, 1)")
         if not self.hidden_sizes or min(self.hidden_sizes) < 1:
             raise ValueError(f"hidden_sizes={list(self.hidden_sizes)} must be positive integers")
         if self.batch_size > self.buffer_size:
@@ -203,6 +228,9 @@ class RunConfig:
     """Environment processes feeding the one learner (> 1: MultiSyncCollector)."""
     frames_per_batch: int = 10
     """Environment steps per collector batch; its gradient steps follow it. A multiple of num_workers."""
+    async_collection: bool = False
+    """Collect in worker processes while the learner updates (both cores busy; the policy lags by a batch or two)
+    instead of alternating collection and updates."""
     eval_every: int = 2000
     """Deterministic evaluation every this many steps (and at the end); 0 disables the periodic ones."""
     eval_episodes: int = 2

@@ -4,8 +4,8 @@
 `make_learner(config, env, device)` for a learner with:
 
     learner.policy             the exploration policy the collector runs (a TensorDictModule on "observation")
-    learner.update(batch)      one gradient step on a replay minibatch -> {log key: float}
-    learner.LOG_KEYS           the keys `update` returns (the training CSV's learner columns)
+    learner.update(batch)      one gradient step on a replay minibatch -> {log key: tensor} (a subset of LOG_KEYS)
+    learner.LOG_KEYS           the keys `update` may return (the training CSV's learner columns)
     learner.state_dict()       everything to resume (networks, targets, optimisers, entropy coefficient)
     learner.load_state_dict(s)
     learner.actor_mlp()        the deterministic actor's MLP (obs -> 2 * action_dim: loc, scale) for policy.pt
@@ -31,16 +31,27 @@ class SACLearner:
     """
 
     LOG_KEYS = ("loss_actor", "loss_qvalue", "loss_alpha", "alpha", "entropy")
+    #: Settings this algorithm changes from LearnerConfig's (the paper's SAC) unless given explicitly.
+    DEFAULTS: Dict[str, object] = {}
+    #: Critic layout: (norm, uses dropout).
+    CRITIC_NORM = None
 
     def __init__(self, config: LearnerConfig, env, device="cpu"):
         self.config = config
         self.device = torch.device(device)
-        self.actor, self.qvalue = agent_lib.make_agent(env, config.hidden_sizes, config.activation, self.device)
-        self.loss, self.target_updater = agent_lib.make_loss(
-            self.actor, self.qvalue, gamma=config.gamma, tau=config.tau, alpha_init=config.alpha_init,
-            target_entropy=config.target_entropy)
+        self.actor, self.qvalue = agent_lib.make_agent(
+            env, config.hidden_sizes, config.activation, self.device, critic_hidden_sizes=config.critic_hidden_sizes,
+            norm=self.CRITIC_NORM, dropout=config.dropout or None, batch_renorm_momentum=config.batch_renorm_momentum,
+            batch_renorm_warmup=config.batch_renorm_warmup)
+        self.loss, self.target_updater = self._make_loss()
         self.loss = self.loss.to(self.device)
-        self.optimizers = agent_lib.make_optimizers(self.loss, lr=config.lr)
+        self.optimizers = agent_lib.make_optimizers(self.loss, lr=config.lr, betas=(config.adam_beta1, 0.999))
+        self.updates = 0
+
+    def _make_loss(self):
+        c = self.config
+        return agent_lib.make_loss(self.actor, self.qvalue, gamma=c.gamma, tau=c.tau, alpha_init=c.alpha_init,
+                                   target_entropy=c.target_entropy)
 
     @property
     def policy(self):
@@ -55,16 +66,18 @@ class SACLearner:
         for opt in self.optimizers.values():
             opt.step()
         self.target_updater.step()
+        self.updates += 1
         return {k: out[k].detach() for k in self.LOG_KEYS}
 
     def state_dict(self) -> dict:
-        return {"loss": self.loss.state_dict(),
+        return {"loss": self.loss.state_dict(), "updates": self.updates,
                 "optimizers": {name: opt.state_dict() for name, opt in self.optimizers.items()}}
 
     def load_state_dict(self, state: dict) -> None:
         self.loss.load_state_dict(state["loss"])
         for name, opt in self.optimizers.items():
             opt.load_state_dict(state["optimizers"][name])
+        self.updates = int(state.get("updates", 0))
 
     def actor_mlp(self) -> torch.nn.Module:
         # ProbabilisticActor -> TensorDictModule -> Sequential(MLP, NormalParamExtractor): the MLP.
@@ -76,7 +89,65 @@ class SACLearner:
                 "optimizer": "Adam"}
 
 
-LEARNERS = {"sac": SACLearner}
+class DroQLearner(SACLearner):
+    """DroQ (Hiraoka et al. 2022): SAC whose critics have dropout and LayerNorm, run at an update-to-data ratio > 1.
+
+    The small dropout ensemble keeps the critics' overestimation in check at high UTD, with target networks as in
+    SAC. The paper uses UTD 20; on these CPUs an update costs more than an environment step at that ratio, so the
+    default is lower (the sample-efficiency benchmark measures it).
+    """
+
+    DEFAULTS = {"dropout": 0.01, "utd_ratio": 5.0}
+    CRITIC_NORM = "layer"
+
+    def describe(self) -> dict:
+        return {**super().describe(), "algorithm": "DroQ (SAC, dropout + LayerNorm critics)"}
+
+
+class CrossQLearner(SACLearner):
+    """CrossQ (Bhatt et al., ICLR 2024): BatchRenorm critics, no target networks, delayed actor updates.
+
+    Current and next state-actions pass through the critics together, so the batch statistics match; Adam with
+    beta1 = 0.5 and lr 1e-3 as in the paper. The paper's 2048-wide critics cost ~0.4 s per update on these CPUs; the
+    default width is sized by measurement (BUILD_NOTES.md, "Learners").
+    """
+
+    DEFAULTS = {"policy_delay": 3, "adam_beta1": 0.5, "lr": 1e-3, "critic_hidden_sizes": (512, 512)}
+    CRITIC_NORM = "batch_renorm"
+
+    def _make_loss(self):
+        c = self.config
+        loss = agent_lib.make_crossq_loss(self.actor, self.qvalue, gamma=c.gamma, alpha_init=c.alpha_init,
+                                          target_entropy=c.target_entropy)
+        return loss, None
+
+    def update(self, batch) -> Dict[str, torch.Tensor]:
+        batch = batch.to(self.device)
+        loss_q, _ = self.loss.qvalue_loss(batch)
+        self._step(("critic",), loss_q)
+        out = {"loss_qvalue": loss_q.detach()}
+        self.updates += 1
+        if self.updates % self.config.policy_delay == 0:
+            loss_actor, meta = self.loss.actor_loss(batch)
+            loss_alpha = self.loss.alpha_loss(log_prob=meta["log_prob"], tensordict=batch)
+            self._step(("actor", "alpha"), loss_actor + loss_alpha)
+            out.update(loss_actor=loss_actor.detach(), loss_alpha=loss_alpha.detach(),
+                       entropy=-meta["log_prob"].detach().mean())
+        out["alpha"] = self.loss.log_alpha.detach().exp()
+        return out  # actor and entropy keys only on the steps that update the actor
+
+    def _step(self, names, loss):
+        for name in names:
+            self.optimizers[name].zero_grad(set_to_none=True)
+        loss.backward()
+        for name in names:
+            self.optimizers[name].step()
+
+    def describe(self) -> dict:
+        return {**super().describe(), "algorithm": "CrossQ (torchrl CrossQLoss, BatchRenorm1d critics, no targets)"}
+
+
+LEARNERS = {"sac": SACLearner, "droq": DroQLearner, "crossq": CrossQLearner}
 
 
 def make_learner(config: LearnerConfig, env, device="cpu"):

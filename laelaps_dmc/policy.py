@@ -18,7 +18,9 @@ policy file cannot run code on the machine that loads it):
     config        dict of plain data (the training settings)
 
 The MLP outputs 2 * action_dim numbers (loc, pre-softplus scale, TorchRL's NormalParamExtractor); the policy is
-the deterministic mode of TorchRL's TanhNormal: action = mid + half_range * tanh(loc), clipped to the bounds.
+the deterministic mode of TorchRL's TanhNormal: u = tanh(loc), action = mid + half_range * u, clipped to the
+bounds. A file trained with an action prior also holds `action_prior` [float] * action_dim, and then
+action = prior + u (high - prior) for u >= 0, prior + u (prior - low) for u < 0 (`laelaps_dmc.action_prior`).
 No TorchRL code is needed here.
 """
 
@@ -32,6 +34,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from laelaps_dmc import action_prior
 from laelaps_dmc.observations import flatten_observation
 
 POLICY_FORMAT = "laelaps_dmc.policy"
@@ -86,8 +89,8 @@ class Policy:
         if first.shape[1] != self.obs_dim or last.shape[0] != 2 * self.action_dim:
             raise ValueError(f"policy file {path}: layer shapes {tuple(first.shape)} ... {tuple(last.shape)} do not "
                              f"match obs_dim={self.obs_dim}, action_dim={self.action_dim}")
-        self._mid = (self.action_high + self.action_low) / 2
-        self._half = (self.action_high - self.action_low) / 2
+        prior = data.get("action_prior")
+        self.action_prior = None if prior is None else action_prior.check(prior, self.action_low, self.action_high)
 
     def flat_observation(self, observation) -> np.ndarray:
         if isinstance(observation, Mapping):
@@ -106,7 +109,8 @@ class Policy:
         return self.net(x)[: self.action_dim].double().cpu().numpy()
 
     def __call__(self, observation) -> np.ndarray:
-        action = self._mid + self._half * np.tanh(self.loc(observation))
+        action = action_prior.to_physical(np.tanh(self.loc(observation)), self.action_low, self.action_high,
+                                          self.action_prior)
         return np.clip(action, self.action_low, self.action_high)
 
     def __repr__(self):
@@ -115,9 +119,10 @@ class Policy:
 
 
 def policy_data(*, task_name, obs_dim, action_dim, observation_keys, action_low, action_high, actor_mlp,
-                hidden_sizes, activation, config, step) -> dict:
-    """The dict that `save_policy` writes (tensors and plain data only)."""
-    return {
+                hidden_sizes, activation, config, step, prior=None) -> dict:
+    """The dict that `save_policy` writes (tensors and plain data only); `prior` None is the box prior."""
+    extra = {} if prior is None else {"action_prior": [float(v) for v in np.asarray(prior).ravel()]}
+    return {**extra,
         "format": POLICY_FORMAT, "version": POLICY_VERSION, "task_name": str(task_name), "step": int(step),
         "obs_dim": int(obs_dim), "action_dim": int(action_dim), "observation_keys": [str(k) for k in observation_keys],
         "action_low": [float(v) for v in np.asarray(action_low).ravel()],

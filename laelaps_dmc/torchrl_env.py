@@ -11,7 +11,8 @@ sub-tensordict, so energies, distances and cost of transport reach the logs.
     float32 `"observation"` (90,) -- the same vector as `laelaps_dmc.observations.flatten_observation`;
   * `DoubleToFloat` (reward and action become float32);
   * `ActionScaling`: the policy's `"action"` lives in [-1, 1]^12 and is mapped affinely onto the physical bounds
-    (x0, y0, a per leg, metres) before the composer env sees it (`physical_action` does the same in numpy);
+    (x0, y0, a per leg, metres) before the composer env sees it (`physical_action` does the same in numpy); with
+    an action prior, `PriorActionScaling` maps 0 onto the prior instead (piecewise affine, `action_prior.py`);
   * `InitTracker`, `StepCounter` and `RewardSum` (`"episode_reward"`).
 
 Episode ends: a fall returns discount 0 -> `terminated`; the time limit and the goal return discount 1 ->
@@ -31,6 +32,7 @@ from torchrl.envs import (ActionScaling, CatTensors, Compose, DoubleToFloat, Fla
                           StepCounter, TransformedEnv)
 from torchrl.envs.libs.dm_control import DMControlWrapper
 
+from laelaps_dmc import action_prior
 from laelaps_dmc import observations as obs_lib
 from laelaps_dmc import suite
 
@@ -115,8 +117,33 @@ def observation_keys(env) -> tuple:
     return tuple(obs_lib.observation_keys(_inner_env(env).observation_spec()))
 
 
-def transform_env(base_env: ComposerWrapper) -> TransformedEnv:
-    """Adds the flat float32 `observation` (eq. 11 order), DoubleToFloat, InitTracker, StepCounter, RewardSum."""
+class PriorActionScaling(ActionScaling):
+    """`ActionScaling` whose zero lands on an action prior: the piecewise-affine map of `laelaps_dmc.action_prior`.
+
+    The policy still acts in [-1, 1] and +-1 still reach the physical bounds; only the map in between moves.
+    """
+
+    def __init__(self, low, high, prior):
+        low, high = np.asarray(low, np.float64), np.asarray(high, np.float64)
+        prior = action_prior.check(prior, low, high)
+        super().__init__(loc=torch.as_tensor((high + low) / 2, dtype=torch.float32),
+                         scale=torch.as_tensor((high - low) / 2, dtype=torch.float32))
+        self.register_buffer("prior", torch.as_tensor(prior, dtype=torch.float32))
+        self.register_buffer("scale_up", torch.as_tensor(high - prior, dtype=torch.float32))
+        self.register_buffer("scale_down", torch.as_tensor(prior - low, dtype=torch.float32))
+
+    def _inv_apply_transform(self, action: torch.Tensor) -> torch.Tensor:  # policy [-1, 1] -> env [m]
+        prior, up, down = (t.to(action.device) for t in (self.prior, self.scale_up, self.scale_down))
+        return prior + action * torch.where(action >= 0, up, down)
+
+    def _apply_transform(self, action: torch.Tensor) -> torch.Tensor:  # env [m] -> policy [-1, 1]
+        prior, up, down = (t.to(action.device) for t in (self.prior, self.scale_up, self.scale_down))
+        return (action - prior) / torch.where(action >= prior, up, down)
+
+
+def transform_env(base_env: ComposerWrapper, prior=None) -> TransformedEnv:
+    """Adds the flat float32 `observation` (eq. 11 order), DoubleToFloat, the action scaling (onto the bounds, with
+    `prior` as the zero when given), InitTracker, StepCounter, RewardSum."""
     keys = observation_keys(base_env.composer_env)
     spec = base_env.observation_spec
     multi_dim = [k for k in keys if len(spec[k].shape) >= 2]
@@ -130,7 +157,7 @@ def transform_env(base_env: ComposerWrapper) -> TransformedEnv:
         # library) also squashes to [-1, 1] and rescales, and its target entropy -dim(A) refers to that space:
         # in metres, even a uniform policy has entropy sum(log(high - low)) = -23.8 < -12, and alpha would grow
         # without bound.
-        ActionScaling(),
+        ActionScaling() if prior is None else PriorActionScaling(*physical_action_bounds(base_env), prior),
         InitTracker(),
         StepCounter(),
         RewardSum(),  # writes EPISODE_REWARD_KEY
@@ -141,7 +168,7 @@ def transform_env(base_env: ComposerWrapper) -> TransformedEnv:
 def make_env(task_name: str = "trot_energy", seed: Optional[int] = None, *,
              task_kwargs: Optional[Mapping[str, Any]] = None,
              environment_kwargs: Optional[Mapping[str, Any]] = None, device="cpu", metrics: bool = True,
-             **wrapper_kwargs) -> TransformedEnv:
+             action_prior=None, **wrapper_kwargs) -> TransformedEnv:
     """A TorchRL env for `laelaps_dmc.suite` task `task_name` (module level, so worker processes can pickle it).
 
     Args:
@@ -150,6 +177,7 @@ def make_env(task_name: str = "trot_energy", seed: Optional[int] = None, *,
       task_kwargs, environment_kwargs: passed to `suite.load` (e.g. `{"time_limit": 5.0}` for short episodes).
       device: where the output tensordicts live (the physics stays on the CPU).
       metrics: add `task.metrics` under `"metrics"`.
+      action_prior: None (the policy's zero is the middle of the bounds) or the physical action [m] it maps to.
       **wrapper_kwargs: more `ComposerWrapper` arguments (`from_pixels`, `render_kwargs`, ...).
     """
     task_kwargs = dict(task_kwargs or {})
@@ -157,7 +185,7 @@ def make_env(task_name: str = "trot_energy", seed: Optional[int] = None, *,
         task_kwargs.setdefault("random", int(seed) % (2**32))
     env = suite.load(suite.DOMAIN, task_name, task_kwargs=task_kwargs, environment_kwargs=environment_kwargs)
     base = ComposerWrapper(env=env, device=device, metrics=metrics, **wrapper_kwargs)
-    return transform_env(base)
+    return transform_env(base, action_prior)
 
 
 def physical_action_bounds(env):
@@ -169,10 +197,9 @@ def physical_action_bounds(env):
     return np.asarray(spec.minimum, dtype=np.float64), np.asarray(spec.maximum, dtype=np.float64)
 
 
-def physical_action(normalized, low, high) -> np.ndarray:
-    """Maps an action in [-1, 1] onto [low, high] (the inverse of the env's ActionScaling)."""
-    low, high = np.asarray(low, np.float64), np.asarray(high, np.float64)
-    return (high + low) / 2 + (high - low) / 2 * np.asarray(normalized, np.float64)
+def physical_action(normalized, low, high, prior=None) -> np.ndarray:
+    """Maps an action in [-1, 1] onto [low, high] (the inverse of the env's action scaling)."""
+    return action_prior.to_physical(normalized, low, high, prior)
 
 
 def flat_observation_dim(env: TransformedEnv) -> int:

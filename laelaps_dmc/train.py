@@ -51,12 +51,14 @@ load_checkpoint, check_checkpoint = checkpoints.load_checkpoint, checkpoints.che
 _LOWER_BOUNDS = {"total_steps": 1, "num_workers": 1, "frames_per_batch": 1, "eval_every": 0, "eval_episodes": 1,
                  "checkpoint_every": 1, "torch_threads": 0, "buffer_size": 1, "batch_size": 1, "learning_starts": 0,
                  "lr": 0.0, "utd_ratio": 0.0, "alpha_init": 0.0}
-_ENUMS = {"task": TASKS, "algo": ("sac",), "activation": ("relu", "tanh", "elu")}
+_ENUMS = {"task": TASKS, "activation": ("relu", "tanh", "elu")}
 _JSON_FIELDS = ("task_kwargs", "environment_kwargs")
 
 
 def define_flags(fv: flags.FlagValues = flags.FLAGS) -> None:
     """Defines the tool's flags on `fv` (the global FLAGS when run as a module; a fresh FlagValues in tests)."""
+    from laelaps_dmc.learners import LEARNERS
+    _ENUMS["algo"] = tuple(LEARNERS)
     docs = {**config_lib.field_docs(RunConfig), **config_lib.field_docs(LearnerConfig)}
     defaults = config_lib.flat_fields(RunConfig())
     for name in config_lib.RUN_FIELDS + config_lib.LEARNER_FIELDS:
@@ -67,7 +69,7 @@ def define_flags(fv: flags.FlagValues = flags.FLAGS) -> None:
             flags.DEFINE_string(name, "{}", doc + " A JSON object, e.g. '{\"time_limit\": 5.0}'.", flag_values=fv)
         elif name == "logdir":
             flags.DEFINE_string(name, None, doc, flag_values=fv)
-        elif name == "hidden_sizes":
+        elif name in ("hidden_sizes", "critic_hidden_sizes"):
             flags.DEFINE_list(name, [str(h) for h in default], doc, flag_values=fv)
         elif isinstance(default, bool):
             flags.DEFINE_bool(name, default, doc, flag_values=fv)
@@ -86,12 +88,21 @@ def config_from_flags(fv: flags.FlagValues = flags.FLAGS):
     """(RunConfig, explicitly given field names) from the parsed flags."""
     values: Dict[str, Any] = {name: fv[name].value for name in config_lib.RUN_FIELDS + config_lib.LEARNER_FIELDS}
     values["hidden_sizes"] = cli.int_list("hidden_sizes", fv.hidden_sizes)
+    values["critic_hidden_sizes"] = cli.int_list("critic_hidden_sizes", fv.critic_hidden_sizes) \
+        if fv.critic_hidden_sizes else ()
     for name in _JSON_FIELDS:
         values[name] = cli.json_dict(name, fv[name].value)
     values["logdir"] = fv.logdir or ""
     explicit = {name for name in values if fv[name].present}
+    values.update(algorithm_defaults(values["algo"], explicit))
     learner = LearnerConfig(**{k: values.pop(k) for k in config_lib.LEARNER_FIELDS})
     return RunConfig(learner=learner, **values), explicit
+
+
+def algorithm_defaults(algo: str, explicit) -> Dict[str, Any]:
+    """The algorithm's own defaults (`learners.LEARNERS[algo].DEFAULTS`) for the fields not given explicitly."""
+    from laelaps_dmc.learners import LEARNERS
+    return {k: v for k, v in LEARNERS[algo].DEFAULTS.items() if k not in explicit}
 
 
 # ====================================================================================================================
@@ -237,7 +248,8 @@ class Run:
             observation_keys=info["observation_keys"], action_low=info["action_low"],
             action_high=info["action_high"], actor_mlp=self.learner.actor_mlp(),
             hidden_sizes=self.cfg.learner.hidden_sizes, activation=self.cfg.learner.activation,
-            step=self.counters["step"], config={k: v for k, v in self.config_json.items() if k != "resumes"})
+            step=self.counters["step"], config={k: v for k, v in self.config_json.items() if k != "resumes"},
+            prior=info["action_prior"])
 
     def checkpoint(self):
         data = {"format": checkpoints.CHECKPOINT_FORMAT, "version": checkpoints.CHECKPOINT_VERSION,
@@ -264,7 +276,9 @@ class Run:
     def learn(self, n_updates: int) -> Dict[str, float]:
         outs = [self.learner.update(self.rb.sample()) for _ in range(n_updates)]
         self.counters["updates"] += n_updates
-        mean = {k: float(torch.stack([o[k] for o in outs]).mean()) for k in self.learner.LOG_KEYS}
+        # Means over the block; a key no update of the block returned (e.g. CrossQ's delayed actor) is left out.
+        mean = {k: float(torch.stack([o[k] for o in outs if k in o]).mean()) for k in self.learner.LOG_KEYS
+                if any(k in o for o in outs)}
         self.stats["last_losses"] = mean
         return mean
 
@@ -305,16 +319,38 @@ def _check_device(device: str):
         raise cli.FlagError(f"--device={device!r} but CUDA is not available; use --device=cpu")
 
 
+def _quiet_libraries():
+    """TorchRL logs an INFO line (with terminal colour codes, even into files) for each storage it creates."""
+    import logging
+    logging.getLogger("torchrl").setLevel(logging.WARNING)
+
+
 def _seed_everything(seed: int):
     torch.manual_seed(seed)
     np.random.seed(seed % 2**32)
     random.seed(seed)
 
 
+def env_arguments(cfg: RunConfig) -> Dict[str, Any]:
+    """`torchrl_env.make_env` keyword arguments of the run: task and environment kwargs, the action prior [m]."""
+    from laelaps_dmc import action_prior
+    try:
+        task = suite.build_task(cfg.task, **cfg.task_kwargs)
+    except (TypeError, ValueError) as e:
+        raise cli.FlagError(f"cannot build task {cfg.task!r} with --task_kwargs={cfg.task_kwargs}: {e}") from None
+    spec = task.action_spec(None)
+    try:
+        prior = action_prior.resolve(cfg.learner.action_prior, spec.minimum, spec.maximum, task.nominal_action)
+    except (ValueError, FileNotFoundError) as e:
+        raise cli.FlagError(f"--action_prior={cfg.learner.action_prior!r}: {e}") from None
+    return {"task_kwargs": cfg.task_kwargs, "environment_kwargs": cfg.environment_kwargs,
+            "action_prior": None if prior is None else prior.tolist()}
+
+
 def _build(cfg: RunConfig, ckpt, saved_json):
     """The eval env, learner, replay buffer, log and `Run` of a (fresh or resumed) run."""
     from laelaps_dmc import agent as agent_lib, learners, run_log, torchrl_env
-    env_kwargs = {"task_kwargs": cfg.task_kwargs, "environment_kwargs": cfg.environment_kwargs}
+    env_kwargs = env_arguments(cfg)
     try:
         eval_env = torchrl_env.make_env(cfg.task, cfg.seed + 10_000, **env_kwargs)
     except (TypeError, ValueError) as e:
@@ -323,7 +359,7 @@ def _build(cfg: RunConfig, ckpt, saved_json):
     env_info = {"obs_dim": torchrl_env.flat_observation_dim(eval_env),
                 "action_dim": int(eval_env.action_spec_unbatched.shape[-1]),
                 "observation_keys": list(torchrl_env.observation_keys(eval_env.base_env.composer_env)),
-                "action_low": low.tolist(), "action_high": high.tolist()}
+                "action_low": low.tolist(), "action_high": high.tolist(), "action_prior": env_kwargs["action_prior"]}
     if ckpt is not None:
         checkpoints.check_checkpoint(ckpt, os.path.join(cfg.logdir, CHECKPOINT_FILE), task=cfg.task,
                                      obs_dim=env_info["obs_dim"],
@@ -358,6 +394,7 @@ def train(cfg: RunConfig, resume: bool = False, explicit: Sequence[str] = ()) ->
     if cfg.torch_threads:
         torch.set_num_threads(cfg.torch_threads)
     _seed_everything(cfg.seed)
+    _quiet_libraries()
     run = _build(cfg, ckpt, saved_json)
     if run.counters["step"] >= cfg.total_steps:
         print(f"{cfg.logdir}: already at step {run.counters['step']} >= --total_steps {cfg.total_steps}; nothing "
@@ -409,13 +446,14 @@ def _loop(run: Run) -> bool:
     """Collect, store, learn, evaluate and checkpoint until --total_steps or a stop signal. True when stopped."""
     from laelaps_dmc import agent as agent_lib
     cfg, counters = run.cfg, run.counters
-    env_kwargs = {"task_kwargs": cfg.task_kwargs, "environment_kwargs": cfg.environment_kwargs}
+    env_kwargs = env_arguments(cfg)
     learning_starts = cfg.learner.learning_starts
     # Seeds of the collector envs differ per resume so a resumed run does not replay the same episodes.
     collector = agent_lib.make_collector(
         agent_lib.env_factory(cfg.task, None, **env_kwargs), run.learner.policy, num_workers=cfg.num_workers,
         frames_per_batch=cfg.frames_per_batch, init_random_frames=max(0, learning_starts - counters["step"]),
-        total_frames=-1, seed=cfg.seed + 1000 * counters["resumes"], device=cfg.device)
+        total_frames=-1, seed=cfg.seed + 1000 * counters["resumes"], device=cfg.device,
+        asynchronous=cfg.async_collection)
     pbar = _progress_bar(run)
     t_start, step_start = time.time(), counters["step"]
     timing = {"collect": 0.0, "learn": 0.0}  # seconds waiting for batches / in gradient steps + weight sync

@@ -1,0 +1,155 @@
+"""Learners behind one interface (SAC, CrossQ, DroQ), the action prior, and stopping a run by any signal."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+import torch
+
+from laelaps_dmc import action_prior, load_policy, suite
+from laelaps_dmc import policy as policy_lib
+from laelaps_dmc import torchrl_env
+
+TINY = ["--task_kwargs", json.dumps({"time_limit": 5.0}), "--learning_starts", "20", "--buffer_size", "400",
+        "--batch_size", "32", "--eval_episodes", "1", "--eval_every", "0", "--noprogress"]
+
+
+def _env():
+    return dict(os.environ, MUJOCO_GL="egl")
+
+
+def _run(*args, timeout=300):
+    return subprocess.run([sys.executable, "-m", "laelaps_dmc.train", *args], capture_output=True, text=True,
+                          timeout=timeout, env=_env())
+
+
+@pytest.mark.parametrize("algo", ["crossq", "droq"])
+def test_tiny_run_of_each_algorithm_writes_a_usable_policy(tmp_path, algo):
+    logdir = str(tmp_path / algo)
+    proc = _run("--algo", algo, "--total_steps", "40", "--logdir", logdir, "--checkpoint_every", "20", *TINY)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert "DeprecationWarning" not in proc.stderr and "\x1b[" not in proc.stderr  # quiet starts
+    config = json.load(open(os.path.join(logdir, "config.json")))
+    assert config["learner"]["algo"] == algo and config["algorithm"].lower().startswith(algo[:4])
+    if algo == "crossq":  # the algorithm's own defaults were applied
+        assert config["learner"]["policy_delay"] == 3 and config["learner"]["adam_beta1"] == 0.5
+    else:
+        assert config["learner"]["dropout"] == 0.01 and config["learner"]["utd_ratio"] > 1
+    policy = load_policy(os.path.join(logdir, "policy.pt"))
+    env = suite.load("laelaps", "trot_energy", task_kwargs={"random": 0})
+    spec = env.action_spec()
+    action = policy(env.reset().observation)
+    assert np.all(action >= spec.minimum) and np.all(action <= spec.maximum)
+    ckpt = torch.load(os.path.join(logdir, "checkpoint.pt"), weights_only=True)
+    assert ckpt["version"] == 2 and ckpt["learner"]["updates"] == ckpt["counters"]["updates"] > 0
+    rows = open(os.path.join(logdir, "metrics.csv")).read()
+    assert "nan" not in rows.lower()
+
+
+@pytest.mark.parametrize("algo", ["crossq", "droq"])
+def test_sigkill_and_resume_for_each_algorithm(tmp_path, algo):
+    logdir = str(tmp_path / algo)
+    args = ["--algo", algo, "--logdir", logdir, "--checkpoint_every", "20", *TINY]
+    proc = subprocess.Popen([sys.executable, "-m", "laelaps_dmc.train", "--total_steps", "100000", *args],
+                            env=_env(), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    ckpt_path = os.path.join(logdir, "checkpoint.pt")
+    try:
+        deadline = time.time() + 240
+        while time.time() < deadline and proc.poll() is None:
+            if os.path.exists(ckpt_path) and torch.load(ckpt_path, weights_only=True)["counters"]["step"] >= 40:
+                break
+            time.sleep(0.5)
+        assert proc.poll() is None
+    finally:
+        proc.kill()
+        proc.wait(30)
+    step = torch.load(ckpt_path, weights_only=True)["counters"]["step"]
+    resumed = _run("--total_steps", str(step + 10), "--resume", *args)
+    assert resumed.returncode == 0, resumed.stderr[-3000:]
+    final = torch.load(ckpt_path, weights_only=True)
+    assert final["counters"]["step"] == step + 10 and final["counters"]["resumes"] == 1
+    assert final["learner"]["updates"] == final["counters"]["updates"]
+
+
+@pytest.mark.parametrize("sig,target,workers", [(signal.SIGINT, "group", 2), (signal.SIGTERM, "main", 2),
+                                                (signal.SIGTERM, "group", 1), (signal.SIGINT, "main", 1)])
+def test_every_way_of_stopping_ends_with_a_checkpoint(tmp_path, sig, target, workers):
+    logdir = str(tmp_path / "run")
+    args = ["--total_steps", "100000", "--logdir", logdir, "--num_workers", str(workers), "--checkpoint_every",
+            "100000", *TINY]
+    proc = subprocess.Popen([sys.executable, "-m", "laelaps_dmc.train", *args], env=_env(), text=True,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True)
+    metrics = os.path.join(logdir, "metrics.csv")
+    try:
+        deadline = time.time() + 240
+        while time.time() < deadline and proc.poll() is None:  # wait until it learns (past learning_starts)
+            if os.path.exists(metrics) and ",update," in "," + open(metrics).read().replace("\n", ",\n,"):
+                break
+            time.sleep(0.5)
+        assert proc.poll() is None, proc.stderr.read()[-3000:]
+        sent = time.time()
+        if target == "group":
+            os.killpg(proc.pid, sig)  # Ctrl-C in a terminal, or `kill -- -PGID`
+        else:
+            os.kill(proc.pid, sig)
+        out, err = proc.communicate(timeout=60)
+        stopped_in = time.time() - sent
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert proc.returncode == 0, err[-3000:]
+    assert "stopped by signal" in out and stopped_in < 30
+    assert "Traceback" not in err and "terminate called" not in err
+    ckpt = torch.load(os.path.join(logdir, "checkpoint.pt"), weights_only=True)
+    assert ckpt["counters"]["step"] > 20
+    load_policy(os.path.join(logdir, "policy.pt"))
+
+
+# ------------------------------------------------------------------------------------------------ action prior
+
+
+def test_action_prior_maps_zero_to_the_gait_and_stays_inside_the_bounds():
+    env = suite.load("laelaps", "trot_energy")
+    spec = env.action_spec()
+    low, high, gait = spec.minimum, spec.maximum, env.task.nominal_action
+    np.testing.assert_allclose(action_prior.to_physical(np.zeros(12), low, high, gait), gait)
+    np.testing.assert_allclose(action_prior.to_physical(np.ones(12), low, high, gait), high)
+    np.testing.assert_allclose(action_prior.to_physical(-np.ones(12), low, high, gait), low)
+    u = np.random.default_rng(0).uniform(-1, 1, (200, 12))
+    a = action_prior.to_physical(u, low, high, gait)
+    assert np.all(a >= low) and np.all(a <= high)
+    np.testing.assert_allclose(action_prior.to_normalized(a, low, high, gait), u, atol=1e-12)
+    np.testing.assert_allclose(action_prior.to_physical(np.zeros(12), low, high, None), (low + high) / 2)
+    with pytest.raises(ValueError, match="strictly inside"):
+        action_prior.check(np.where(np.arange(12) == 2, high, gait), low, high)
+
+
+def test_the_torchrl_transform_and_the_policy_file_use_the_same_prior(tmp_path):
+    gait_file = tmp_path / "gait.json"
+    env0 = suite.load("laelaps", "trot_energy")
+    gait = env0.task.nominal_action + np.tile([0.01, 0.0, -0.01], 4)
+    gait_file.write_text(json.dumps({"action": gait.tolist()}))
+    spec = env0.action_spec()
+    prior = action_prior.resolve(str(gait_file), spec.minimum, spec.maximum)
+    env = torchrl_env.make_env("trot_energy", 0, action_prior=prior.tolist())
+    transform = env.transform[-4]
+    assert isinstance(transform, torchrl_env.PriorActionScaling)
+    u = torch.tensor(np.random.default_rng(1).uniform(-1, 1, 12), dtype=torch.float32)
+    np.testing.assert_allclose(transform._inv_apply_transform(u).numpy(),
+                               action_prior.to_physical(u.numpy(), spec.minimum, spec.maximum, prior), atol=1e-6)
+    # A policy whose loc is 0 acts the prior.
+    mlp = torch.nn.Sequential(torch.nn.Linear(90, 4), torch.nn.ReLU(), torch.nn.Linear(4, 24))
+    torch.nn.init.zeros_(mlp[2].weight)
+    torch.nn.init.zeros_(mlp[2].bias)
+    data = policy_lib.policy_data(task_name="trot_energy", obs_dim=90, action_dim=12, observation_keys=[],
+                                  action_low=spec.minimum, action_high=spec.maximum, actor_mlp=mlp, hidden_sizes=[4],
+                                  activation="relu", config={}, step=0, prior=prior)
+    policy = policy_lib.Policy(data)
+    np.testing.assert_allclose(policy(np.zeros(90, np.float32)), gait, atol=1e-12)
+    with pytest.raises(FileNotFoundError, match="action_prior="):
+        action_prior.resolve(str(tmp_path / "missing.json"), spec.minimum, spec.maximum)
