@@ -234,7 +234,14 @@ class RunConfig:
     eval_every: int = 2000
     """Deterministic evaluation every this many steps (and at the end); 0 disables the periodic ones."""
     eval_episodes: int = 2
-    """Episodes per evaluation."""
+    """Episodes per evaluation: the same seeded episodes every time, so evaluations compare."""
+    eval_every_seconds: float = 0.0
+    """Also evaluate every this many seconds of training wall-clock (0: off), for learning curves against time."""
+    max_train_seconds: float = 0.0
+    """Stop like at total_steps once training has taken this many wall-clock seconds, summed over resumes and
+    without the evaluations (0: no limit)."""
+    preset: str = ""
+    """The named preset (`config.PRESETS`) this run's defaults came from; empty: none."""
     checkpoint_every: int = 2000
     """checkpoint.pt and policy.pt every this many steps (and at the end)."""
     device: str = "cpu"
@@ -254,6 +261,11 @@ class RunConfig:
         for name in ("total_steps", "num_workers", "frames_per_batch", "eval_episodes", "checkpoint_every"):
             if int(getattr(self, name)) < 1:
                 raise ValueError(f"{name}={getattr(self, name)!r} must be an integer >= 1")
+        for name in ("eval_every_seconds", "max_train_seconds"):
+            if not math.isfinite(getattr(self, name)) or getattr(self, name) < 0:
+                raise ValueError(f"{name}={getattr(self, name)!r} must be a finite number of seconds >= 0")
+        if self.preset and self.preset not in PRESETS:
+            raise ValueError(f"preset={self.preset!r}; valid presets: {sorted(PRESETS)}")
         if self.frames_per_batch % self.num_workers:
             raise ValueError(f"frames_per_batch={self.frames_per_batch} must be a multiple of "
                              f"num_workers={self.num_workers}")
@@ -290,6 +302,13 @@ class RunConfig:
         learner = dataclasses.replace(self.learner, **learner_changes) if learner_changes else self.learner
         return dataclasses.replace(self, learner=learner, **changes)
 
+
+#: Named configurations: defaults for the fields a command line does not give (the explicit flags still win).
+#: "paper": SAC with the paper's settings (the dataclass defaults). The learner issue's benchmark
+#: (benchmarks/sample_efficiency.py) measures the candidates for a "sample_efficient" preset.
+PRESETS: Dict[str, Dict[str, Any]] = {
+    "paper": {},
+}
 
 LEARNER_FIELDS = tuple(f.name for f in dataclasses.fields(LearnerConfig))
 RUN_FIELDS = tuple(f.name for f in dataclasses.fields(RunConfig) if f.name != "learner")

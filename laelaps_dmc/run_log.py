@@ -25,7 +25,8 @@ METRICS_FILE = "metrics.csv"
 #: Columns of every row kind, before the episode and learner columns.
 BASE_COLUMNS = ("kind", "step", "updates", "episodes", "wall_time")
 #: Columns of the update rows written by the training loop itself.
-LOOP_COLUMNS = ("steps_per_s", "buffer_size", "episodes_in_eval", "time_collect", "time_learn", "learner_share")
+LOOP_COLUMNS = ("steps_per_s", "buffer_size", "episodes_in_eval", "train_seconds", "time_collect", "time_learn",
+                "learner_share")
 #: Column renames of older metrics.csv files (read on resume).
 RENAMED_COLUMNS = {"length": "steps"}
 

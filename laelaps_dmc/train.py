@@ -50,8 +50,9 @@ load_checkpoint, check_checkpoint = checkpoints.load_checkpoint, checkpoints.che
 
 _LOWER_BOUNDS = {"total_steps": 1, "num_workers": 1, "frames_per_batch": 1, "eval_every": 0, "eval_episodes": 1,
                  "checkpoint_every": 1, "torch_threads": 0, "buffer_size": 1, "batch_size": 1, "learning_starts": 0,
-                 "lr": 0.0, "utd_ratio": 0.0, "alpha_init": 0.0}
-_ENUMS = {"task": TASKS, "activation": ("relu", "tanh", "elu")}
+                 "lr": 0.0, "utd_ratio": 0.0, "alpha_init": 0.0, "eval_every_seconds": 0.0,
+                 "max_train_seconds": 0.0}
+_ENUMS = {"task": TASKS, "activation": ("relu", "tanh", "elu"), "preset": ("",) + tuple(config_lib.PRESETS)}
 _JSON_FIELDS = ("task_kwargs", "environment_kwargs")
 
 
@@ -94,7 +95,10 @@ def config_from_flags(fv: flags.FlagValues = flags.FLAGS):
         values[name] = cli.json_dict(name, fv[name].value)
     values["logdir"] = fv.logdir or ""
     explicit = {name for name in values if fv[name].present}
-    values.update(algorithm_defaults(values["algo"], explicit))
+    # Explicit flags win over the preset, the preset over the algorithm's own defaults, those over the dataclass's.
+    preset = {k: v for k, v in config_lib.PRESETS.get(values["preset"], {}).items() if k not in explicit}
+    values.update(preset)
+    values.update({k: v for k, v in algorithm_defaults(values["algo"], explicit).items() if k not in preset})
     learner = LearnerConfig(**{k: values.pop(k) for k in config_lib.LEARNER_FIELDS})
     return RunConfig(learner=learner, **values), explicit
 
@@ -222,7 +226,7 @@ class Run:
     def __init__(self, cfg: RunConfig, learner, replay, eval_env, env_info: Dict[str, Any], config_json, log):
         self.cfg, self.learner, self.rb, self.eval_env, self.env_info = cfg, learner, replay, eval_env, env_info
         self.config_json, self.log = config_json, log
-        self.counters = {"step": 0, "updates": 0, "episodes": 0, "batches": 0, "resumes": 0}
+        self.counters = {"step": 0, "updates": 0, "episodes": 0, "batches": 0, "resumes": 0, "train_seconds": 0.0}
         self.stats: Dict[str, Any] = {"last_episode": {}, "last_eval": {}, "last_losses": {}}
         self.undo_window = cfg.checkpoint_every + cfg.frames_per_batch
 
@@ -231,7 +235,7 @@ class Run:
 
     def restore(self, ckpt):
         self.learner.load_state_dict(ckpt["learner"])
-        self.counters.update({k: int(v) for k, v in ckpt["counters"].items()})
+        self.counters.update({k: (float(v) if k == "train_seconds" else int(v)) for k, v in ckpt["counters"].items()})
         self.stats.update(ckpt.get("stats", {}))
         checkpoints.restore_replay(self.rb, ckpt["replay"], self.path(REPLAY_DIR))
         if len(self.rb) != int(ckpt["replay"]["len"]):
@@ -283,10 +287,15 @@ class Run:
         return mean
 
     def evaluate(self):
+        """The same `eval_episodes` seeded episodes every time (the eval env is reseeded), logged with the training
+        wall-clock so far. Returns the seconds it took, which are not training time."""
+        t0 = time.perf_counter()
+        self.eval_env.set_seed(self.cfg.seed + 10_000)
         result = evaluate(self.eval_env, self.learner.policy, self.cfg.eval_episodes)
+        result["train_seconds"] = self.counters["train_seconds"]
         self.stats["last_eval"] = result
         self._log("eval", **result)
-        return result
+        return time.perf_counter() - t0
 
     def _log(self, kind, **values):
         self.log.log(kind, self.counters["step"], updates=self.counters["updates"],
@@ -396,7 +405,7 @@ def train(cfg: RunConfig, resume: bool = False, explicit: Sequence[str] = ()) ->
     _seed_everything(cfg.seed)
     _quiet_libraries()
     run = _build(cfg, ckpt, saved_json)
-    if run.counters["step"] >= cfg.total_steps:
+    if run.counters["step"] >= cfg.total_steps or _TrainClock(run.counters).over(cfg.max_train_seconds):
         print(f"{cfg.logdir}: already at step {run.counters['step']} >= --total_steps {cfg.total_steps}; nothing "
               "to do", flush=True)
         run.checkpoint()
@@ -408,7 +417,8 @@ def train(cfg: RunConfig, resume: bool = False, explicit: Sequence[str] = ()) ->
               flush=True)
         run.log.close()
         return {**run.counters, "last_eval": run.stats["last_eval"], "stopped": True}
-    result = run.evaluate()
+    run.evaluate()
+    result = run.stats["last_eval"]
     run.checkpoint()  # again, so the checkpoint's stats hold the final evaluation
     run.log.close()
     run.eval_env.close()
@@ -442,6 +452,29 @@ def _show_progress(pbar, run: Run, n: int):
     pbar.set_postfix(postfix, refresh=False)
 
 
+class _TrainClock:
+    """Training wall-clock in `counters["train_seconds"]`, summed over resumes, evaluations excluded."""
+
+    def __init__(self, counters):
+        self.counters = counters
+        self._last = time.perf_counter()
+
+    def tick(self):
+        now = time.perf_counter()
+        self.counters["train_seconds"] += now - self._last
+        self._last = now
+
+    def exclude(self, seconds: float):
+        """Evaluation time is measurement, not training: skip it."""
+        self._last += seconds
+
+    def over(self, limit: float) -> bool:
+        return bool(limit) and self.counters["train_seconds"] >= limit
+
+    def next_multiple(self, period: float):
+        return (self.counters["train_seconds"] // period + 1) * period if period else None
+
+
 def _loop(run: Run) -> bool:
     """Collect, store, learn, evaluate and checkpoint until --total_steps or a stop signal. True when stopped."""
     from laelaps_dmc import agent as agent_lib
@@ -460,6 +493,8 @@ def _loop(run: Run) -> bool:
     every = lambda period: (counters["step"] // period + 1) * period
     next_ckpt = every(cfg.checkpoint_every)
     next_eval = every(cfg.eval_every) if cfg.eval_every else None
+    clock = _TrainClock(counters)
+    next_timed_eval = clock.next_multiple(cfg.eval_every_seconds)
     stop = _StopFlag()
     try:
         with stop:
@@ -484,10 +519,14 @@ def _loop(run: Run) -> bool:
                              buffer_size=len(run.rb), time_collect=timing["collect"], time_learn=timing["learn"],
                              learner_share=timing["learn"] / elapsed, **losses)
                 _show_progress(pbar, run, n)
-                finished = counters["step"] >= cfg.total_steps
+                clock.tick()
+                finished = counters["step"] >= cfg.total_steps or clock.over(cfg.max_train_seconds)
                 if next_eval is not None and counters["step"] >= next_eval and not finished:
-                    run.evaluate()
+                    clock.exclude(run.evaluate())
                     next_eval = every(cfg.eval_every)
+                if next_timed_eval is not None and counters["train_seconds"] >= next_timed_eval and not finished:
+                    clock.exclude(run.evaluate())
+                    next_timed_eval = clock.next_multiple(cfg.eval_every_seconds)
                 if counters["step"] >= next_ckpt or finished or stop.requested:
                     run.checkpoint()
                     next_ckpt = every(cfg.checkpoint_every)

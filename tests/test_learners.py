@@ -153,3 +153,17 @@ def test_the_torchrl_transform_and_the_policy_file_use_the_same_prior(tmp_path):
     np.testing.assert_allclose(policy(np.zeros(90, np.float32)), gait, atol=1e-12)
     with pytest.raises(FileNotFoundError, match="action_prior="):
         action_prior.resolve(str(tmp_path / "missing.json"), spec.minimum, spec.maximum)
+
+
+def test_a_wall_clock_budget_stops_the_run_with_its_final_evaluation(tmp_path):
+    logdir = str(tmp_path / "run")
+    proc = _run("--total_steps", "100000", "--max_train_seconds", "6", "--eval_every_seconds", "3", "--logdir",
+                logdir, *TINY)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    ckpt = torch.load(os.path.join(logdir, "checkpoint.pt"), weights_only=True)
+    assert 6 <= ckpt["counters"]["train_seconds"] < 120 and ckpt["counters"]["step"] < 100000
+    rows = [line.split(",") for line in open(os.path.join(logdir, "metrics.csv")).read().splitlines()]
+    header, evals = rows[0], [r for r in rows[1:] if r[0] == "eval"]
+    seconds = [float(r[header.index("train_seconds")]) for r in evals]
+    assert seconds and seconds[-1] >= 6 and seconds == sorted(seconds)
+    assert "done:" in proc.stdout
