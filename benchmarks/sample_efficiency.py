@@ -1,0 +1,225 @@
+"""Which learner reaches the tuned gait first? The same wall-clock for every configuration, over seeds (issue 11).
+
+    MUJOCO_GL=egl python benchmarks/sample_efficiency.py --logdir $HOME/bench/se --minutes 30 --seeds 0,1 \
+        --configs paper_sac,sac_nominal,crossq_nominal,droq_nominal --parallel 2
+    MUJOCO_GL=egl python benchmarks/sample_efficiency.py --logdir $HOME/bench/se --report_only   # tables + plot
+
+Each (configuration, seed) is one `python -m laelaps_dmc.train` run on trot_energy with `--max_train_seconds`
+(the same training wall-clock for all, evaluations excluded) and an evaluation on 5 fixed seeded episodes every
+`--eval_minutes`. Runs go `--parallel` at a time with one torch thread each (one core per run); a killed benchmark
+continues every unfinished run from its checkpoint when started again with the same arguments (`--resume` is
+implied), and finished runs are not run again. `sb3_sac` runs the paper's own stack (Stable Baselines 3 SAC through
+the gymnasium ids, 2 environment processes, gradient_steps=2) for the same wall-clock: benchmarks/sb3_sac.py.
+
+Outputs in --logdir: `evaluations.csv` (config, seed, step, train_seconds, cost_of_transport, success, return),
+`sample_efficiency.png` (eval CoT, success and return against training minutes and against env steps, mean over
+seeds), and the table of the time and steps each run needed to reach the target: every evaluation episode reaches
+the goal at a CoT at or below the tuned gait's (agents/tuned_gait/gait.json).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+import os
+import subprocess
+import sys
+from typing import Dict, List, Optional
+
+import numpy as np
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+ROOT = os.path.dirname(HERE)
+TUNED_GAIT = os.path.join(ROOT, "agents", "tuned_gait", "gait.json")
+TASK = "trot_energy"
+#: Configurations: name -> train flags (on top of the common ones below).
+CONFIGS: Dict[str, List[str]] = {
+    "paper_sac": [],
+    "sac_nominal": ["--action_prior", "nominal"],
+    "sac_tuned": ["--action_prior", TUNED_GAIT],
+    "sac_async": ["--async_collection", "--action_prior", "nominal"],
+    "crossq_nominal": ["--algo", "crossq", "--action_prior", "nominal"],
+    "droq_nominal": ["--algo", "droq", "--action_prior", "nominal"],
+    "sb3_sac": None,  # benchmarks/sb3_sac.py
+}
+EVAL_EPISODES = 5
+
+
+def run_dir(logdir: str, config: str, seed: int) -> str:
+    return os.path.join(logdir, f"{config}_seed{seed}")
+
+
+def command(config: str, seed: int, args) -> List[str]:
+    """The training command of one run (resumes when its checkpoint exists)."""
+    out = run_dir(args.logdir, config, seed)
+    if CONFIGS[config] is None:
+        return [sys.executable, os.path.join(HERE, "sb3_sac.py"), "--logdir", out, "--seed", str(seed),
+                "--minutes", str(args.minutes), "--eval_minutes", str(args.eval_minutes),
+                "--eval_episodes", str(EVAL_EPISODES)]
+    cmd = [sys.executable, "-m", "laelaps_dmc.train", "--task", TASK, "--seed", str(seed), "--logdir", out,
+           "--total_steps", "10000000", "--max_train_seconds", str(60 * args.minutes), "--eval_every", "0",
+           "--eval_every_seconds", str(60 * args.eval_minutes), "--eval_episodes", str(EVAL_EPISODES),
+           "--checkpoint_every", "1000", "--torch_threads", "1", "--noprogress", *CONFIGS[config]]
+    if os.path.exists(os.path.join(out, "checkpoint.pt")):
+        cmd.append("--resume")
+    return cmd
+
+
+def finished(config: str, seed: int, args) -> bool:
+    """The run has trained its whole budget (its last evaluation row is at or past it)."""
+    rows = read_evaluations(run_dir(args.logdir, config, seed))
+    return bool(rows) and rows[-1]["train_seconds"] >= 60 * args.minutes - 1e-6
+
+
+def read_evaluations(path: str) -> List[dict]:
+    """The eval rows of a run's metrics.csv as floats (None for blank cells)."""
+    csv_path = os.path.join(path, "metrics.csv")
+    if not os.path.isfile(csv_path):
+        return []
+    out = []
+    with open(csv_path, newline="") as f:
+        for row in csv.DictReader(f):
+            if row["kind"] != "eval":
+                continue
+            out.append({k: (float(row[k]) if row.get(k) not in (None, "") else None)
+                        for k in ("step", "train_seconds", "cost_of_transport", "success", "return")})
+    return out
+
+
+def run_all(args):
+    """Runs the unfinished (config, seed) pairs, `--parallel` at a time."""
+    todo = [(c, s) for c in args.configs for s in args.seeds if not finished(c, s, args)]
+    running: List[subprocess.Popen] = []
+    env = dict(os.environ, MUJOCO_GL=os.environ.get("MUJOCO_GL", "egl"), OMP_NUM_THREADS="1")
+    while todo or running:
+        while todo and len(running) < args.parallel:
+            config, seed = todo.pop(0)
+            os.makedirs(args.logdir, exist_ok=True)
+            log = open(os.path.join(args.logdir, f"{config}_seed{seed}.log"), "a")
+            print(f"start {config} seed {seed}: {' '.join(command(config, seed, args))}", flush=True)
+            running.append(subprocess.Popen(command(config, seed, args), stdout=log, stderr=subprocess.STDOUT,
+                                            env=env, cwd=ROOT))
+        running[0].wait()
+        done = running.pop(0)
+        if done.returncode != 0:
+            print(f"a run exited with status {done.returncode}: see the .log files in {args.logdir}", flush=True)
+
+
+def target_cot(args) -> float:
+    if args.target_cot is not None:
+        return args.target_cot
+    with open(TUNED_GAIT) as f:
+        return float(json.load(f)["cost_of_transport"])
+
+
+def first_reaching(rows: List[dict], cot: float) -> Optional[dict]:
+    """The first evaluation whose episodes all reach the goal at a mean CoT <= `cot`."""
+    for row in rows:
+        if row["success"] == 1.0 and row["cost_of_transport"] is not None and row["cost_of_transport"] <= cot:
+            return row
+    return None
+
+
+def report(args):
+    cot = target_cot(args)
+    table, all_rows = [], []
+    for config in args.configs:
+        for seed in args.seeds:
+            rows = read_evaluations(run_dir(args.logdir, config, seed))
+            all_rows += [{"config": config, "seed": seed, **r} for r in rows]
+            hit = first_reaching(rows, cot)
+            trained = rows[-1]["train_seconds"] / 60 if rows else 0.0
+            table.append((config, seed, trained, hit))
+    write_csv(os.path.join(args.logdir, "evaluations.csv"), all_rows)
+    plot(os.path.join(args.logdir, "sample_efficiency.png"), all_rows, args.configs, cot)
+    print(f"target: every evaluation episode reaches the goal at CoT <= {cot:.3f} (the tuned gait)")
+    print("| config | seed | trained (min) | minutes to target | env steps to target |")
+    print("|---|---|---|---|---|")
+    for config, seed, trained, hit in table:
+        reach = ("not reached", "-") if hit is None else (f"{hit['train_seconds'] / 60:.1f}", f"{hit['step']:.0f}")
+        print(f"| {config} | {seed} | {trained:.1f} | {reach[0]} | {reach[1]} |")
+
+
+def write_csv(path: str, rows: List[dict]):
+    keys = ("config", "seed", "step", "train_seconds", "cost_of_transport", "success", "return")
+    with open(path, "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=keys)
+        writer.writeheader()
+        for row in rows:
+            writer.writerow({k: "" if row[k] is None else row[k] for k in keys})
+
+
+def plot(path: str, rows: List[dict], configs, cot: float):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, axes = plt.subplots(2, 3, figsize=(15, 8))
+    for config in configs:
+        mine = [r for r in rows if r["config"] == config]
+        if not mine:
+            continue
+        for col, key in enumerate(("cost_of_transport", "success", "return")):
+            for row_i, x_key, scale in ((0, "train_seconds", 1 / 60), (1, "step", 1.0)):
+                xs, ys = _mean_curve(mine, x_key, key)
+                axes[row_i, col].plot(np.asarray(xs) * scale, ys, marker="o", ms=3, label=config)
+    for row_i, xlabel in ((0, "training wall-clock [min]"), (1, "env steps")):
+        for col, key in enumerate(("eval CoT (5 episodes)", "eval success rate", "eval return")):
+            ax = axes[row_i, col]
+            ax.set_xlabel(xlabel)
+            ax.set_ylabel(key)
+            ax.grid(alpha=0.3)
+        axes[row_i, 0].axhline(cot, color="k", ls="--", lw=1, label="tuned gait")
+    axes[0, 0].legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+
+
+def _mean_curve(rows, x_key, y_key):
+    """Mean over seeds of y at the k-th evaluation (evaluations fall at the same training minutes)."""
+    by_seed: Dict[int, List[dict]] = {}
+    for row in rows:
+        by_seed.setdefault(row["seed"], []).append(row)
+    n = min(len(v) for v in by_seed.values())
+    xs, ys = [], []
+    for k in range(n):
+        x = [v[k][x_key] for v in by_seed.values() if v[k][x_key] is not None]
+        y = [v[k][y_key] for v in by_seed.values() if v[k][y_key] is not None]
+        if x and y:
+            xs.append(float(np.mean(x)))
+            ys.append(float(np.mean(y)))
+    return xs, ys
+
+
+def parse(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--logdir", required=True)
+    parser.add_argument("--minutes", type=float, default=30.0, help="training wall-clock per run [min]")
+    parser.add_argument("--eval_minutes", type=float, default=3.0, help="minutes of training between evaluations")
+    parser.add_argument("--seeds", default="0,1")
+    parser.add_argument("--configs", default="paper_sac,sac_nominal,crossq_nominal,droq_nominal")
+    parser.add_argument("--parallel", type=int, default=2, help="runs at a time (one core each)")
+    parser.add_argument("--target_cot", type=float, default=None, help="default: the tuned gait's CoT")
+    parser.add_argument("--report_only", action="store_true")
+    args = parser.parse_args(argv)
+    args.seeds = [int(s) for s in args.seeds.split(",")]
+    args.configs = [c for c in args.configs.split(",") if c]
+    unknown = [c for c in args.configs if c not in CONFIGS]
+    if unknown:
+        parser.error(f"unknown --configs {unknown}; valid: {sorted(CONFIGS)}")
+    if not (args.minutes > 0 and args.eval_minutes > 0 and args.parallel >= 1 and math.isfinite(args.minutes)):
+        parser.error("--minutes, --eval_minutes must be > 0 and --parallel >= 1")
+    return args
+
+
+def main(argv=None):
+    args = parse(argv)
+    if not args.report_only:
+        run_all(args)
+    report(args)
+
+
+if __name__ == "__main__":
+    main()
