@@ -10,9 +10,12 @@ The arena contract (`TrottingArena`), in the manner of dm_control's locomotion a
     the fall test measures pitch relative to it;
   * `on_track(physics, xy)`: whether the trunk is still over the walkable area;
   * `control_tick(physics)`: a hook at every 500 Hz control tick, for surfaces that move (the belt);
-  * `regenerate(random_state)`: a new episode's geometry (called by `initialize_episode_mjcf`); an arena whose
-    regeneration changes the MJCF says so with `recompile_on_regenerate`, and the environment then recompiles
-    every episode.
+  * `regenerate(random_state)`: a new episode's geometry in the MJCF (called by `initialize_episode_mjcf`); an
+    arena whose regeneration changes the MJCF says so with `recompile_on_regenerate`, and the environment then
+    recompiles every episode;
+  * `initialize_ground(physics, random_state)`: a new episode's ground written into the compiled model in place
+    (no recompile), called by the task at the start of every episode, before it spawns the robot on the ground
+    (composer calls `initialize_episode_mjcf` only before a compile).
 
 Arenas: `Floor` (the paper's level ground), `Treadmill` (the CSL set-up), and beyond the paper `Slope` (an incline,
 as in Mastrogeorgiou et al., IROS 2020) and `RoughFloor` (a heightfield redrawn every episode).
@@ -119,6 +122,9 @@ class TrottingArena(composer.Arena):
 
     def regenerate(self, random_state) -> None:
         """Draws a new episode's geometry from `random_state`; fixed arenas keep theirs."""
+
+    def initialize_ground(self, physics, random_state) -> None:
+        """Draws this episode's ground from `random_state` into the compiled model; fixed ground does nothing."""
 
     def initialize_episode_mjcf(self, random_state):
         self.regenerate(random_state)
@@ -294,9 +300,10 @@ class RoughFloor(TrottingArena):
     domain), scaled so the largest |height| is `amplitude`, and faded to 0 within `flat_radius` of the spawn point
     (the origin) over one more correlation length, so the home stance starts on level ground.
 
-    The terrain is drawn in `regenerate` (called from `initialize_episode_mjcf`) and written into
-    `physics.model.hfield_data` in `initialize_episode`, with no recompile: MuJoCo's collision reads the data at
-    run time, and the new data is uploaded to a renderer's context when one exists.
+    The terrain is drawn and written into `physics.model.hfield_data` by `initialize_ground`, which the task calls
+    at every episode start before spawning the robot, with no recompile: MuJoCo's collision reads the data at run
+    time, and the new data is uploaded to a renderer's context when one exists. (A recompile per episode costs
+    ~46 ms against 0.6 ms for the in-place reset, BUILD_NOTES.md.)
 
     Args:
       amplitude: largest |height| of the bumps [m], in (0, `MAX_ROUGH_AMPLITUDE`].
@@ -306,7 +313,7 @@ class RoughFloor(TrottingArena):
       flat_radius: radius of the level patch around the spawn point [m].
     """
 
-    def _build(self, name: str = "rough", amplitude: float = 0.02, correlation_length: float = 0.15,
+    def _build(self, name: str = "rough", amplitude: float = 0.03, correlation_length: float = 0.15,
                size=(8.0, 4.0), resolution: float = 0.04, flat_radius: float = 0.5):
         super()._build(name=name)
         self._amplitude = _check_number("RoughFloor", "amplitude", amplitude, 0.0, MAX_ROUGH_AMPLITUDE,
@@ -347,7 +354,7 @@ class RoughFloor(TrottingArena):
         x = -1 m + j * resolution."""
         return self._heights.copy()
 
-    def regenerate(self, random_state) -> None:
+    def draw_heights(self, random_state) -> None:
         """Draws this episode's heights from `random_state` (the same state gives the same terrain)."""
         noise = random_state.standard_normal((self._nrow, self._ncol))
         fy = np.fft.fftfreq(self._nrow, d=self._resolution)[:, None]
@@ -366,7 +373,9 @@ class RoughFloor(TrottingArena):
         y = -self._half[1] + self._resolution * np.arange(self._nrow)
         return x, y
 
-    def initialize_episode(self, physics, random_state):
+    def initialize_ground(self, physics, random_state):
+        """Draws new heights (`draw_heights`) and writes them into the compiled heightfield."""
+        self.draw_heights(random_state)
         hfield = physics.bind(self._hfield)
         start = int(physics.model.hfield_adr[hfield.element_id])
         data = (self._heights + self._amplitude) / (2 * self._amplitude)

@@ -18,6 +18,8 @@ from typing import Any, Dict, List, Mapping, Optional, Tuple
 from laelaps_dmc import rewards, scene
 from laelaps_dmc.controller import DEFAULT_KP, DEFAULT_KV
 from laelaps_dmc.planner import TrotPlanner
+from laelaps_dmc import randomization as randomization_lib
+from laelaps_dmc.randomization import DomainRandomization
 
 #: Version of the config.json layout (1: the flat dict written before the typed configurations).
 CONFIG_VERSION = 2
@@ -40,6 +42,10 @@ def _pair(name: str, value) -> Tuple[float, float]:
     if len(values) != 2 or not all(isinstance(v, (int, float)) and math.isfinite(v) for v in values):
         raise ValueError(f"{name}={value!r} must be a finite number or a (hip, knee) pair")
     return float(values[0]), float(values[1])
+
+
+#: TaskConfig fields given as flat keyword arguments (their own fields) in `from_kwargs` / `to_kwargs`.
+_NESTED = ("weights", "gait", "randomization")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -77,10 +83,16 @@ class TaskConfig:
     fall_height: float = 0.30
     """The episode fails when the trunk is lower than this above the local ground [m]."""
     fall_angle: float = 0.6
-    """The episode fails when |roll| or |pitch| exceeds this [rad]."""
+    """The episode fails when |roll| or |pitch| (relative to the surface's incline) exceeds this [rad]."""
+    randomization: DomainRandomization = DomainRandomization()
+    """Per-episode domain randomisation fractions (off by default); flat `randomize_*` keyword arguments in
+    `from_kwargs` (`laelaps_dmc.randomization`)."""
 
     def __post_init__(self):
         rewards.get(self.reward)
+        if not isinstance(self.randomization, DomainRandomization):
+            raise ValueError(f"TaskConfig.randomization must be a DomainRandomization, got "
+                             f"{type(self.randomization).__name__}")
         if not isinstance(self.weights, rewards.RewardWeights):
             raise ValueError(f"TaskConfig.weights must be a RewardWeights, got {type(self.weights).__name__}")
         if not isinstance(self.gait, TrotPlanner):
@@ -123,25 +135,29 @@ class TaskConfig:
     # --- construction from flat keyword arguments (suite.load task_kwargs) -------------------------------------------
     @classmethod
     def from_kwargs(cls, **kwargs) -> "TaskConfig":
-        """A config from flat names: the fields, plus w_x/w_y/w_en/w_acc/eps and T_sw/T_st/b/dir_leg.
+        """A config from flat names: the fields, plus w_x/w_y/w_en/w_acc/eps, T_sw/T_st/b/dir_leg and randomize_*.
 
         Raises ValueError naming an unknown argument and listing the valid ones.
         """
         weight_names = [f.name for f in dataclasses.fields(rewards.RewardWeights)]
         gait_names = [f.name for f in dataclasses.fields(TrotPlanner)]
-        own = [f.name for f in dataclasses.fields(cls) if f.name not in ("weights", "gait")]
-        unknown = sorted(set(kwargs) - set(weight_names) - set(gait_names) - set(own))
+        randomize_names = list(randomization_lib.KWARGS)
+        own = [f.name for f in dataclasses.fields(cls) if f.name not in _NESTED]
+        valid = own + weight_names + gait_names + randomize_names
+        unknown = sorted(set(kwargs) - set(valid))
         if unknown:
-            raise ValueError(f"unknown task arguments {unknown}; valid: {sorted(own + weight_names + gait_names)}")
+            raise ValueError(f"unknown task arguments {unknown}; valid: {sorted(valid)}")
         weights = rewards.RewardWeights(**{k: kwargs.pop(k) for k in weight_names if k in kwargs})
         gait = TrotPlanner(**{k: kwargs.pop(k) for k in gait_names if k in kwargs})
-        return cls(weights=weights, gait=gait, **kwargs)
+        randomization = DomainRandomization.from_kwargs(kwargs)
+        return cls(weights=weights, gait=gait, randomization=randomization, **kwargs)
 
     def to_kwargs(self) -> Dict[str, Any]:
         """The flat keyword arguments that `from_kwargs` turns back into this config."""
-        out = {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if f.name not in ("weights", "gait")}
+        out = {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if f.name not in _NESTED}
         out.update(dataclasses.asdict(self.weights))
         out.update(dataclasses.asdict(self.gait))
+        out.update(self.randomization.to_kwargs())
         out["kp"], out["kv"] = list(self.kp), list(self.kv)
         return out
 

@@ -70,8 +70,11 @@ def validate_action(action, lower=ACTION_LOWER, upper=ACTION_UPPER, names=ACTION
 
 
 def per_actuator(hip_knee) -> np.ndarray:
-    """A (hip, knee) pair spread over the 8 actuators (scalars apply to both)."""
-    pair = np.broadcast_to(np.asarray(hip_knee, float), (2,))
+    """A (hip, knee) pair spread over the 8 actuators (scalars apply to both; 8 values pass through)."""
+    values = np.asarray(hip_knee, float)
+    if values.shape == (len(ACTUATOR_JOINT_TYPES),):
+        return values.copy()
+    pair = np.broadcast_to(values, (2,))
     return np.array([pair[0] if jt == "hip" else pair[1] for jt in ACTUATOR_JOINT_TYPES])
 
 
@@ -125,7 +128,8 @@ class TrotController:
         self._tau = np.zeros(8)
 
     def set_gains(self, kp, kv) -> None:
-        """Sets the PV stiffness [N m/rad] and damping [N m s/rad], (hip, knee) pairs or scalars, from now on."""
+        """Sets the PV stiffness [N m/rad] and damping [N m s/rad] from now on: (hip, knee) pairs, scalars or one
+        value per actuator (8,)."""
         kp, kv = per_actuator(kp), per_actuator(kv)
         if not (np.all(np.isfinite(kp)) and np.all(kp > 0) and np.all(np.isfinite(kv)) and np.all(kv >= 0)):
             raise ValueError(f"PV gains kp={kp[:2].tolist()} must be > 0 and kv={kv[:2].tolist()} >= 0 (hip, knee)")
@@ -133,7 +137,8 @@ class TrotController:
 
     @property
     def gains(self):
-        """The PV gains in use, (kp_hip, kv_hip, kp_knee, kv_knee) [N m/rad, N m s/rad, N m/rad, N m s/rad]."""
+        """The PV gains in use, (kp_hip, kv_hip, kp_knee, kv_knee) [N m/rad, N m s/rad, N m/rad, N m s/rad] (of the
+        first leg, RF, when they differ per actuator)."""
         return float(self.kp[0]), float(self.kv[0]), float(self.kp[1]), float(self.kv[1])
 
     def home_pose(self, action=HOME_LEG_ACTION):

@@ -14,7 +14,7 @@ Beyond the paper (`EXTRA_TASKS`), each with trot_energy's reward and observation
                             (the paper's future work; `tasks.GainTrot`);
   * slope_trot_energy     - on an incline of `slope` degrees (default 6, positive uphill), progress and CoT along it
                             (`arenas.Slope`, `tasks.SlopeTrot`);
-  * rough_trot_energy     - on a heightfield of bumps up to `amplitude` metres (default 0.02), redrawn every episode
+  * rough_trot_energy     - on a heightfield of bumps up to `amplitude` metres (default 0.03), redrawn every episode
                             from the episode's random state (`arenas.RoughFloor`).
 """
 

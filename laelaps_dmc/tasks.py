@@ -28,7 +28,8 @@ from laelaps_dmc import rewards, scene
 from laelaps_dmc.arenas import Floor, TrottingArena
 from laelaps_dmc.config import TaskConfig
 from laelaps_dmc.controller import (ACTION_LOWER, ACTION_NAMES, ACTION_UPPER, GAIN_ACTION_LOWER, GAIN_ACTION_NAMES,
-                                    GAIN_ACTION_UPPER, NOMINAL_LEG_ACTION, TrotController, validate_action)
+                                    GAIN_ACTION_UPPER, NOMINAL_LEG_ACTION, TrotController, per_actuator,
+                                    validate_action)
 from laelaps_dmc.energy import EnergyMeter
 from laelaps_dmc.robot import ACTUATOR_JOINT_TYPES, Laelaps, quat_to_rpy
 
@@ -62,13 +63,20 @@ class Trot(composer.Task):
         cfg = self._config
         self._controller = TrotController(cfg.gait, cfg.kp, cfg.kv, per_actuator("torque_limit"), cfg.pv_timestep,
                                           cfg.ticks_per_step)
-        self._meter = EnergyMeter(cfg.ticks_per_step, cfg.pv_timestep, per_actuator("ratio"),
-                                  per_actuator("torque_constant"), per_actuator("winding_resistance"))
+        self._drivetrain_arrays = {k: per_actuator(k) for k in ("ratio", "torque_constant", "winding_resistance")}
+        self._meter = self._make_meter(np.ones(8), np.ones(8))
+        self._gain_factors = (np.ones(8), np.ones(8))  # domain randomisation's, per actuator
         self._build_observables()
         self._metrics = types.MappingProxyType({})
         self._action = self.nominal_action
         self._reward = 0.0
         self._failed = self._reached_goal = False
+
+    def _make_meter(self, torque_constant_factors, resistance_factors) -> EnergyMeter:
+        cfg, arrays = self._config, self._drivetrain_arrays
+        return EnergyMeter(cfg.ticks_per_step, cfg.pv_timestep, arrays["ratio"],
+                           arrays["torque_constant"] * torque_constant_factors,
+                           arrays["winding_resistance"] * resistance_factors)
 
     def _build_observables(self):
         """The IMU with a `history`-frame buffer sampled every `observation_period` (eq. 11), and the gait phase."""
@@ -187,8 +195,42 @@ class Trot(composer.Task):
         robot_joints = self._robot.mjcf_model.find_all("joint")
         self._home_joints = robot_joints
         self._home_qpos = scene.home_qpos_for([j.name for j in robot_joints])
+        # The compiled values that domain randomisation scales.
+        self._bodies = self._robot.mjcf_model.find_all("body")
+        self._nominal_mass = np.array(physics.bind(self._bodies).mass, copy=True)
+        self._nominal_inertia = np.array(physics.bind(self._bodies).inertia, copy=True)
+        self._nominal_friction = np.array(physics.bind(self._arena.ground_geoms).friction, copy=True)
+
+    def _randomize(self, physics, random_state):
+        """This episode's draw of masses, ground friction, K_T, R and PV gains (`laelaps_dmc.randomization`)."""
+        draw = self._config.randomization.draw(random_state, len(self._bodies), len(self._act_idx))
+        bodies = physics.bind(self._bodies)
+        bodies.mass = self._nominal_mass * draw.mass
+        bodies.inertia = self._nominal_inertia * draw.mass[:, None]
+        friction = self._nominal_friction.copy()
+        friction[:, 0] *= draw.friction
+        physics.bind(self._arena.ground_geoms).friction = friction
+        # Constants derived from masses (subtree masses, the solver's inverse weights) follow the new masses.
+        mujoco.mj_setConst(physics.model.ptr, physics.data.ptr)
+        self._mass = self._robot.total_mass(physics)
+        self._meter = self._make_meter(draw.torque_constant, draw.resistance)
+        self._gain_factors = (draw.kp, draw.kv)
+        self._set_gains(self._config.kp, self._config.kv)
+        self._draw = draw
+
+    @property
+    def randomization_draw(self):
+        """The factors of this episode's domain randomisation (`randomization.Draw`), or None when it is off."""
+        return getattr(self, "_draw", None)
+
+    def _set_gains(self, kp, kv):
+        """Sets the controller's PV gains to (hip, knee) `kp`, `kv` times this episode's randomisation factors."""
+        self._controller.set_gains(per_actuator(kp) * self._gain_factors[0], per_actuator(kv) * self._gain_factors[1])
 
     def initialize_episode(self, physics, random_state):
+        self._arena.initialize_ground(physics, random_state)  # this episode's terrain, before the robot stands on it
+        if self._config.randomization.enabled:  # off: no draw, so the random sequence is the unrandomised one
+            self._randomize(physics, random_state)
         physics.bind(self._home_joints).qpos = self._home_qpos
         height = self._arena.ground_height(0.0, 0.0) + scene.home_height()
         noise = self._config.init_yaw_noise
@@ -354,16 +396,20 @@ class GainTrot(Trot):
         return np.concatenate([super().nominal_action, gains])
 
     def initialize_episode(self, physics, random_state):
-        self._controller.set_gains(self._config.kp, self._config.kv)
+        (kp_hip, kp_knee), (kv_hip, kv_knee) = self._config.kp, self._config.kv
+        self._commanded = np.array([kp_hip, kv_hip, kp_knee, kv_knee])
         super().initialize_episode(physics, random_state)
+        self._set_gains(self._config.kp, self._config.kv)  # the last episode's action set other gains
 
     def before_step(self, physics, action, random_state):
         super().before_step(physics, action, random_state)
-        kp_hip, kv_hip, kp_knee, kv_knee = self._action[12:]
-        self._controller.set_gains((kp_hip, kp_knee), (kv_hip, kv_knee))
+        self._commanded = self._action[12:].copy()
+        kp_hip, kv_hip, kp_knee, kv_knee = self._commanded
+        self._set_gains((kp_hip, kp_knee), (kv_hip, kv_knee))
 
     def _extra_metric_values(self, physics, step):
-        return {m.name: g for m, g in zip(GAIN_METRICS, self._controller.gains)}
+        """The commanded gains (domain randomisation, when on, scales them per actuator)."""
+        return {m.name: float(g) for m, g in zip(GAIN_METRICS, self._commanded)}
 
 
 #: What `SlopeTrot` adds: the potential energy the climb stored, and the CoT without it.
