@@ -296,7 +296,8 @@ def search(config: Dict, log: EvaluationLog, output: str, num_workers: int = 1, 
         if pool is not None:
             pool.close()
             pool.join()
-    return json.load(open(output))
+    with open(output) as f:
+        return json.load(f)
 
 
 def format_table(records: List[Dict], space: str) -> str:
