@@ -327,7 +327,9 @@ class RoughFloor(TrottingArena):
         self._centre_x = length / 2 - 1.0
         self._ncol = int(round(length / self._resolution)) + 1  # along x
         self._nrow = int(round(width / self._resolution)) + 1   # along y
-        material = _add_visual_assets(self._mjcf_root)
+        _add_visual_assets(self._mjcf_root)
+        # Matte and lighter than the floor's checker, so the shading shows the relief.
+        material = self._mjcf_root.asset.add("material", name="terrain", rgba=[.45, .5, .55, 1], reflectance=0)
         # Elevation data in [0, 1] scales to [0, 2 amplitude]; the geom sits amplitude lower, so heights lie in
         # [-amplitude, amplitude] around z = 0.
         self._hfield = self._mjcf_root.asset.add(

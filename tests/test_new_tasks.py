@@ -267,3 +267,15 @@ def test_randomisation_draws_within_the_fractions_seeded_per_episode():
     assert not np.allclose(_env("trot_energy", 1, **DR).task.randomization_draw.mass, draw.mass)
     env.reset()
     assert not np.allclose(task.randomization_draw.mass, draw.mass)
+
+
+def test_a_renderer_sees_each_episodes_terrain():
+    """The in-place update re-uploads the heightfield to an existing GL context."""
+    env = _env("rough_trot_energy", 0, amplitude=0.1)
+    before = env.physics.render(60, 80, camera_id="top_camera")
+    env.reset()  # new terrain while the context exists
+    after = env.physics.render(60, 80, camera_id="top_camera")
+    fresh = _env("rough_trot_energy", 0, amplitude=0.1)
+    fresh.reset()  # the same second terrain, rendered by a context created after it
+    np.testing.assert_array_equal(after, fresh.physics.render(60, 80, camera_id="top_camera"))
+    assert not np.array_equal(before, after)
