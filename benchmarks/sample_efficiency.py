@@ -41,7 +41,9 @@ CONFIGS: Dict[str, List[str]] = {
     "sac_tuned": ["--action_prior", TUNED_GAIT],
     "sac_async": ["--async_collection", "--action_prior", "nominal"],
     "crossq_nominal": ["--algo", "crossq", "--action_prior", "nominal"],
+    "crossq_tuned": ["--algo", "crossq", "--action_prior", TUNED_GAIT],
     "droq_nominal": ["--algo", "droq", "--action_prior", "nominal"],
+    "droq_tuned": ["--algo", "droq", "--action_prior", TUNED_GAIT],
     "sb3_sac": None,  # benchmarks/sb3_sac.py
 }
 EVAL_EPISODES = 5
@@ -90,7 +92,8 @@ def read_evaluations(path: str) -> List[dict]:
 
 def run_all(args):
     """Runs the unfinished (config, seed) pairs, `--parallel` at a time."""
-    todo = [(c, s) for c in args.configs for s in args.seeds if not finished(c, s, args)]
+    # Seed-major: a cut-short benchmark has every configuration's first seed before any second one.
+    todo = [(c, s) for s in args.seeds for c in args.configs if not finished(c, s, args)]
     running: List[subprocess.Popen] = []
     env = dict(os.environ, MUJOCO_GL=os.environ.get("MUJOCO_GL", "egl"), OMP_NUM_THREADS="1")
     while todo or running:
