@@ -108,8 +108,8 @@ class MetricsLog:
         self._file.flush()
         if self.tensorboard is not None:
             for k, v in values.items():
-                if isinstance(v, (int, float)) and not isinstance(v, bool) and k not in ("updates", "episodes"):
-                    self.tensorboard.add_scalar(f"{kind}/{k}", v, step)
+                if isinstance(v, (int, float)) and k not in ("updates", "episodes"):
+                    self.tensorboard.add_scalar(f"{kind}/{k}", float(v), step)  # flags as 0/1: success-rate curves
 
     def close(self):
         self._file.close()

@@ -61,10 +61,9 @@ def test_every_scalar_reads_back_as_in_metrics_csv(run):
     _, events, rows = run
     expected = _csv_series(rows)
     tags = set(events.Tags()["scalars"])
-    assert tags <= set(expected), sorted(tags - set(expected))
-    # MetricsLog leaves booleans (success, fallen) out of TensorBoard; every other CSV series is there.
-    for tag in set(expected) - tags:
-        assert {v for _, v in expected[tag]} <= {0.0, 1.0}, tag
+    # Every CSV series is there, the flags (success, fallen) as 0/1 so that success-rate curves can be drawn.
+    assert tags == set(expected), sorted(tags ^ set(expected))
+    assert "episode/success" in tags and "episode/fallen" in tags
     for tag in tags:
         points = expected[tag]
         logged = [(e.step, e.value) for e in events.Scalars(tag)]
