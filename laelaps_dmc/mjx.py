@@ -45,7 +45,7 @@ except ImportError as e:  # pragma: no cover - exercised only without the extra
 from laelaps_dmc import drivetrain as drivetrain_lib
 from laelaps_dmc import kinematics, metrics as metrics_lib, rewards, scene, suite
 from laelaps_dmc.config import TaskConfig
-from laelaps_dmc.controller import ACTION_LOWER, ACTION_UPPER, per_actuator
+from laelaps_dmc.controller import ACTION_LOWER, ACTION_UPPER, NOMINAL_LEG_ACTION, per_actuator
 from laelaps_dmc.energy import GRAVITY
 from laelaps_dmc.robot import ACTUATOR_JOINT_TYPES, ANKLE_PRELOAD, LEGS, TOTAL_MASS, Laelaps, asset_path
 
@@ -53,6 +53,8 @@ from laelaps_dmc.robot import ACTUATOR_JOINT_TYPES, ANKLE_PRELOAD, LEGS, TOTAL_M
 SUPPORTED_TASKS = tuple(name for _, name in suite.BENCHMARKING)
 #: Per IMU sample: velocimeter (3), gyro (3), roll-pitch-yaw (3): the eq. (11) channels in `IMU_KEYS` order.
 IMU_CHANNELS = 9
+#: The nominal trot (12,) [m] (`Trot.nominal_action`).
+NOMINAL_ACTION = np.tile(NOMINAL_LEG_ACTION, 4)
 #: Reward variant -> index into `JAX_REWARD_NAMES` (the index is data, so all variants share one compilation).
 JAX_REWARD_NAMES = tuple(rewards.REWARDS)
 
@@ -318,9 +320,10 @@ class State(NamedTuple):
     key: Any             #: this environment's PRNG key
 
 
-def time_limit_steps(config: TaskConfig) -> int:
-    """Agent steps until composer's time limit (`time_limit - dt / 2`, `suite.load`) ends the episode."""
-    limit = config.time_limit - 0.5 * config.physics_timestep
+def time_limit_steps(config: TaskConfig, time_limit: Optional[float] = None) -> int:
+    """Agent steps until the environment's time limit ends the episode: `suite.load`'s default
+    `config.time_limit - dt / 2`, or an explicit environment `time_limit` [s]."""
+    limit = config.time_limit - 0.5 * config.physics_timestep if time_limit is None else float(time_limit)
     n, t = 0, 0.0
     while t < limit:  # the same float accumulation as the physics clock, step by step
         n += 1
@@ -563,7 +566,9 @@ class BatchedTrot:
       seed: PRNG seed; environment i draws from `fold_in(PRNGKey(seed), i)`, so its episodes do not depend on N.
       task_kwargs: suite task arguments (TaskConfig fields; `drivetrain`, `ankle_preload`, `total_mass` shape the
         model as in `suite.load`).
-      float64: run the physics in float64 (turns on `jax_enable_x64`, process-wide); default float32.
+      float64: run the physics in float64 (turns on `jax_enable_x64`, process-wide). None (default): float64 on
+        a CPU backend (more accurate, and faster there: the solver converges) or when x64 is already on; float32
+        on a GPU.
       device: a jax device (default: JAX's default device).
 
     Methods take and return jax arrays with a leading batch axis: `reset(mask)` -> (observation (N, 90), metrics),
@@ -571,9 +576,11 @@ class BatchedTrot:
     """
 
     def __init__(self, task_name: str = "trot_energy", num_envs: int = 1, seed: int = 0,
-                 task_kwargs: Optional[Dict[str, Any]] = None, float64: bool = False, device=None):
+                 task_kwargs: Optional[Dict[str, Any]] = None, float64: Optional[bool] = None, device=None):
         if int(num_envs) < 1:
             raise ValueError(f"num_envs={num_envs} must be >= 1")
+        if float64 is None:
+            float64 = bool(jax.config.jax_enable_x64) or jax.default_backend() == "cpu"
         if float64 and not jax.config.jax_enable_x64:
             jax.config.update("jax_enable_x64", True)
         self.float_dtype = jnp.float64 if float64 else jnp.float32
