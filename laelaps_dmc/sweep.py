@@ -55,7 +55,7 @@ from laelaps_dmc import checkpoints, cli, config as config_lib, rewards, suite
 
 TASKS = suite.TASKS_BY_DOMAIN[suite.DOMAIN]
 SWEEP_FILE, RESULTS_FILE, TRIALS_DIR, RAY_DIR = "sweep.json", "results.csv", "trials", "ray_results"
-EVALUATION_FILE, TRAIN_LOG = "evaluation.json", "train.log"
+EVALUATION_FILE, TRAIN_LOG, LOCK_FILE = "evaluation.json", "train.log", ".sweep.lock"
 #: Flags a bare `--resume` takes from sweep.json.
 SAVED_FLAGS = ("tasks", "seeds", "algo", "preset", "w_en", "total_steps", "task_kwargs", "run_kwargs",
                "eval_episodes", "eval_seed", "cpus_per_trial", "max_failures")
@@ -71,7 +71,8 @@ RESULT_COLUMNS = ("trial", "task", "algo", "preset", "seed", "w_en", "total_step
                   "distance", "fallen")
 #: Seconds between a trial's progress reports to Tune (a read of the tail of its metrics.csv).
 REPORT_SECONDS = 10.0
-#: Seconds a stopped trial's child gets to write its checkpoint after SIGTERM before it is killed.
+#: Seconds a stopped trial's child gets to write its checkpoint after SIGTERM before it is killed, and that a new
+#: child waits for an old one to release the trial directory.
 STOP_GRACE_SECONDS = 120.0
 #: Exit status of the trial child when train stopped on a signal (checkpoint written, not finished).
 STOPPED_EXIT = 3
@@ -202,7 +203,7 @@ def is_complete(spec: Dict[str, Any]) -> bool:
 def _clear_unresumable(logdir: str) -> None:
     """A run killed before its first checkpoint: its files would block a fresh start and hold nothing to resume."""
     for entry in os.listdir(logdir):
-        if entry == TRAIN_LOG:
+        if entry in (TRAIN_LOG, LOCK_FILE):
             continue
         path = os.path.join(logdir, entry)
         shutil.rmtree(path) if os.path.isdir(path) else os.remove(path)
@@ -235,8 +236,9 @@ def progress(spec: Dict[str, Any], tail_bytes: int = 65536) -> Dict[str, Any]:
             out["step"] = int(float(row["step"]))
         if row.get("episodes"):
             out["episodes"] = int(float(row["episodes"]))
-        if row.get("kind") == "episode":
+        if row.get("kind") == "episode":  # the last episode's values; an undefined CoT is left out
             for key, label in (("return", "ep_return"), ("distance", "ep_distance"), ("cost_of_transport", "ep_cot")):
+                out.pop(label, None)
                 if row.get(key):
                     out[label] = float(row[key])
         if row.get("kind") == "eval" and row.get("distance"):
@@ -268,19 +270,59 @@ def _rounded(metrics: Dict[str, Any]) -> Dict[str, Any]:
 # One trial: the training child process and its final evaluation
 # ====================================================================================================================
 
+#: The signal that asks a trial's child to stop: its parent sends it, and the kernel when the parent dies.
+STOP_SIGNAL = signal.SIGUSR1
+
+
 def _die_with_parent(parent_pid: int) -> None:
-    """SIGTERM when the Tune worker that started us dies (Linux), so train writes its checkpoint and exits."""
+    """Stops like train on SIGTERM (checkpoint, exit) when the Tune worker that started us dies (Linux) or asks.
+
+    Both requests may come (the worker's stop, then its exit): STOP_SIGNAL turns the first into one SIGTERM, as a
+    second SIGTERM would make train stop at once without its checkpoint.
+    """
+    requested = []
+
+    def on_stop(signum, frame):
+        if not requested:
+            requested.append(signum)
+            os.kill(os.getpid(), signal.SIGTERM)
+
+    signal.signal(STOP_SIGNAL, on_stop)
     if sys.platform.startswith("linux"):
         import ctypes
-        ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+        ctypes.CDLL(None, use_errno=True).prctl(1, STOP_SIGNAL)  # PR_SET_PDEATHSIG
     if os.getppid() != parent_pid:  # died before the prctl
         sys.exit(STOPPED_EXIT)
+
+
+def _lock_trial(logdir: str):
+    """An exclusive lock on the trial directory for this process's lifetime (released by the kernel, even on
+    SIGKILL): a child stopped by a sweep's end may still be writing its checkpoint when a resumed sweep starts."""
+    import fcntl
+    lock = open(os.path.join(logdir, LOCK_FILE), "a+")
+    deadline = time.monotonic() + STOP_GRACE_SECONDS
+    while True:
+        try:
+            fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            break
+        except BlockingIOError:
+            if time.monotonic() > deadline:
+                lock.seek(0)
+                raise RuntimeError(f"{logdir} is in use by another training process (pid {lock.read().strip()}); is "
+                                   "another sweep running on this directory?") from None
+            time.sleep(1.0)
+    lock.seek(0)
+    lock.truncate()
+    lock.write(str(os.getpid()))
+    lock.flush()
+    return lock
 
 
 def trial_process(spec: Dict[str, Any]) -> int:
     """The child: train (resumed from checkpoint.pt when there is one), then the final evaluation. Exit status."""
     from laelaps_dmc import evaluate as evaluate_lib, train
     cfg, explicit = trial_config(spec["train_argv"])
+    lock = _lock_trial(cfg.logdir)  # noqa: F841 (held until exit)
     resume = os.path.exists(os.path.join(cfg.logdir, train.CHECKPOINT_FILE))
     if not resume and os.path.isdir(cfg.logdir):
         _clear_unresumable(cfg.logdir)
@@ -312,8 +354,8 @@ _CHILD_CODE = "from laelaps_dmc import sweep; sweep._trial_process_main()"
 
 
 def _stop(proc: subprocess.Popen) -> None:
-    """SIGTERM (train checkpoints and exits), then SIGKILL after the grace period."""
-    proc.send_signal(signal.SIGTERM)
+    """STOP_SIGNAL (train checkpoints and exits), then SIGKILL after the grace period."""
+    proc.send_signal(STOP_SIGNAL)
     try:
         proc.wait(timeout=STOP_GRACE_SECONDS)
     except subprocess.TimeoutExpired:
@@ -342,8 +384,10 @@ def run_trial(spec: Dict[str, Any], report: Callable[[Dict[str, Any]], None]) ->
         with open(log_path, "a") as log:
             log.write(f"--- {time.strftime('%Y-%m-%dT%H:%M:%SZ', time.gmtime())} trial {spec['name']}\n")
             log.flush()
+            # Its own session: Ray's clean-up of a stopped worker's process group would kill it before it
+            # checkpoints; the kernel signals it instead when this worker exits (`_die_with_parent`).
             proc = subprocess.Popen([sys.executable, "-c", _CHILD_CODE, json.dumps(spec), str(os.getpid())],
-                                    stdout=log, stderr=subprocess.STDOUT, cwd=cwd, env=env)
+                                    stdout=log, stderr=subprocess.STDOUT, cwd=cwd, env=env, start_new_session=True)
             try:
                 while True:
                     try:
@@ -465,6 +509,9 @@ def run_tune(specs: Sequence[Dict[str, Any]], logdir: str, cpus_per_trial: int, 
     """Runs the trials on Ray Tune with a live CLIReporter table; returns (trial name, error) of the failed ones."""
     os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
     os.environ.setdefault("RAY_AIR_NEW_OUTPUT", "0")  # Tune's newer console output ignores the CLIReporter
+    # A stopping Ray worker SIGKILLs its direct children; ours get a signal (PR_SET_PDEATHSIG) and checkpoint first.
+    # Only for the local Ray this starts: a cluster's workers have the settings they were started with.
+    os.environ.setdefault("RAY_kill_child_processes_on_worker_exit", "0")
     import logging
     import ray
     from ray import tune
@@ -640,7 +687,11 @@ def run(f) -> int:
         first = str(error).strip().splitlines()
         print(f"trial {name} failed: {first[0] if first else type(error).__name__}; see "
               f"{os.path.join(logdir, TRIALS_DIR, name, TRAIN_LOG)}", file=sys.stderr)
-    return 1 if errors else 0
+    unfinished = [spec["name"] for spec in todo if not is_complete(spec)]
+    if unfinished:  # failed, or stopped (Ctrl-C): their checkpoints stay
+        print(f"{len(unfinished)} of {len(specs)} trials unfinished; continue with python -m laelaps_dmc.sweep "
+              f"--logdir {f.logdir} --resume", file=sys.stderr)
+    return 1 if unfinished else 0
 
 
 def main(argv):

@@ -1,0 +1,191 @@
+"""`python -m laelaps_dmc.sweep` (issue 12): a two-trial sweep on local Ray, its results.csv, --resume, bad flags.
+
+The sweep is tiny: 30 agent steps per trial with 10-step episodes (time_limit 5 s), learning from step 20 with a
+1000-row buffer, a 1-episode final evaluation. One module fixture runs it (Ray's start-up is ~10 s); the tests that
+resume it run after the ones that read it. The whole file takes ~1.5 min on two busy cores.
+"""
+
+import csv
+import json
+import os
+import subprocess
+import sys
+import time
+
+import pytest
+from absl import flags
+
+from laelaps_dmc import cli, sweep
+
+TINY = ["--tasks", "trot_energy", "--task_kwargs", json.dumps({"time_limit": 5.0}), "--eval_episodes", "1",
+        "--run_kwargs", json.dumps({"buffer_size": 1000, "learning_starts": 20, "eval_episodes": 1, "eval_every": 0})]
+NAMES = ["trot_energy_sac_seed0_wen0.0003", "trot_energy_sac_seed1_wen0.0003"]
+
+
+def _sweep(*args, timeout=300):
+    env = {k: v for k, v in os.environ.items() if k != "RAY_ADDRESS"}  # a local Ray, never someone's cluster
+    env.update(MUJOCO_GL="egl", PYTHONWARNINGS="ignore::DeprecationWarning")
+    t0 = time.time()
+    proc = subprocess.run([sys.executable, "-m", "laelaps_dmc.sweep", *args], capture_output=True, text=True,
+                          timeout=timeout, env=env)
+    return proc, time.time() - t0
+
+
+def _results(logdir):
+    with open(os.path.join(logdir, "results.csv"), newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def _strict_json(path):
+    def refuse(name):
+        raise ValueError(f"{path} holds {name}")
+    with open(path) as f:
+        return json.load(f, parse_constant=refuse)
+
+
+def _trial(logdir, name):
+    return os.path.join(logdir, "trials", name)
+
+
+@pytest.fixture(scope="module")
+def swept(tmp_path_factory):
+    pytest.importorskip("ray.tune", reason="the sweep runs on Ray Tune: pip install 'laelaps_dmc[sweep]'")
+    logdir = str(tmp_path_factory.mktemp("sweep") / "s")
+    proc, seconds = _sweep(*TINY, "--seeds", "0,1", "--total_steps", "30", "--logdir", logdir)
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    return logdir, proc
+
+
+def test_two_trial_sweep_trains_evaluates_and_writes_results(swept):
+    logdir, proc = swept
+    assert "Trial name" in proc.stdout and "final CoT" in proc.stdout  # Tune's live table with our columns
+    rows = _results(logdir)
+    assert [r["trial"] for r in rows] == NAMES
+    with open(os.path.join(logdir, "results.csv")) as f:
+        assert f.readline().strip().split(",") == list(sweep.RESULT_COLUMNS)
+    for seed, row in enumerate(rows):
+        assert (row["task"], row["algo"], row["seed"], row["w_en"]) == ("trot_energy", "sac", str(seed), "0.0003")
+        assert row["total_steps"] == row["steps"] == "30" and float(row["train_seconds"]) > 0
+        assert row["eval_episodes"] == "1" and row["eval_seeds"] == "100-100"
+        assert "nan" not in [v.lower() for v in row.values()]
+        trial = _trial(logdir, row["trial"])
+        data = _strict_json(os.path.join(trial, "evaluation.json"))
+        assert data["evaluation"]["seeds"] == [100] and data["steps"] == 30 and data["total_steps"] == 30
+        cot = data["evaluation"]["summary"]["cost_of_transport"]["mean"]
+        assert row["cost_of_transport"] == ("" if cot is None else f"{cot:.6g}")
+        assert row["cost_of_transport_episodes"] == str(0 if cot is None else 1)
+        assert float(row["success"]) in (0.0, 1.0) and float(row["speed"]) == pytest.approx(
+            data["evaluation"]["summary"]["speed"]["mean"], rel=1e-5)
+        config = json.load(open(os.path.join(trial, "config.json")))
+        assert config["task"] == "trot_energy" and config["seed"] == seed and config["total_steps"] == 30
+        assert config["task_kwargs"] == {"time_limit": 5.0} and config["learner"]["buffer_size"] == 1000
+        assert config["torch_threads"] == 1 and config["progress"] is False
+        for name in ("checkpoint.pt", "policy.pt", "metrics.csv", "train.log"):
+            assert os.path.exists(os.path.join(trial, name)), name
+    saved = json.load(open(os.path.join(logdir, "sweep.json")))
+    assert saved["seeds"] == ["0", "1"] and saved["total_steps"] == 30
+
+
+def test_resume_of_a_finished_sweep_trains_nothing(swept):
+    logdir, _ = swept
+    files = [os.path.join(_trial(logdir, n), f) for n in NAMES for f in ("checkpoint.pt", "policy.pt", "metrics.csv")]
+    before = {p: (os.stat(p).st_mtime_ns, open(p, "rb").read()) for p in files}
+    proc, seconds = _sweep("--logdir", logdir, "--resume")
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert "2 trials, 2 already evaluated, 0 to run" in proc.stdout
+    assert "Trial name" not in proc.stdout  # Ray was not started
+    assert {p: (os.stat(p).st_mtime_ns, open(p, "rb").read()) for p in files} == before
+    assert [r["trial"] for r in _results(logdir)] == NAMES
+    assert seconds < 60
+
+
+def test_refused_flags_and_directories(swept, tmp_path):
+    logdir, _ = swept
+
+    def run(*args):
+        fv = flags.FlagValues()
+        sweep.define_flags(fv)
+        fv(["sweep", *args])
+        return sweep.run(fv)
+
+    cases = [(["--seeds=a"], "--seeds='a'"), (["--seeds=0,0"], "--seeds='0,0'"), (["--w_en=-1"], "--w_en='-1'"),
+             (["--w_en=x"], "--w_en='x'"), (["--tasks=gallop"], "--tasks='gallop'"),
+             (["--tasks=trot", "--w_en=0,1e-3"], "'trot' (reward 'progress') has no energy term"),
+             (["--w_en=1e-3", '--task_kwargs={"w_en": 0.1}'], "no w_en beside --w_en"),
+             (['--run_kwargs={"seed": 3}'], "key 'seed' is not a train flag"),
+             (['--run_kwargs={"lr": "fast"}'], "--lr=fast"),
+             (['--task_kwargs={"speed": 1}'], "unknown task arguments ['speed']"),
+             (["--cpus_per_trial=64"], "--cpus_per_trial=64")]
+    for args, message in cases:
+        with pytest.raises(ValueError) as info:
+            run(*args, f"--logdir={tmp_path / 'new'}")
+        assert message in str(info.value), (args, str(info.value))
+    assert not os.path.exists(tmp_path / "new")  # refused before anything was written
+    with pytest.raises(cli.FlagError, match="already holds a sweep"):
+        run(f"--logdir={logdir}", "--seeds=0,1")
+    with pytest.raises(cli.FlagError, match="holds no sweep"):
+        run(f"--logdir={tmp_path / 'none'}", "--resume")
+    proc, _ = _sweep("--seeds=a", f"--logdir={tmp_path / 'cli'}")
+    assert proc.returncode == 2 and proc.stderr.count("\n") == 1 and "--seeds='a'" in proc.stderr
+
+
+def test_resume_trains_on_from_the_checkpoints(swept):
+    """A larger budget for seed 1 only: it resumes at step 30 and is evaluated again; seed 0 is left alone."""
+    logdir, _ = swept
+    seed0 = [os.path.join(_trial(logdir, NAMES[0]), f) for f in ("checkpoint.pt", "evaluation.json")]
+    before = {p: os.stat(p).st_mtime_ns for p in seed0}
+    proc, _ = _sweep("--logdir", logdir, "--resume", "--seeds", "1", "--total_steps", "40")
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    assert "1 trials, 0 already evaluated, 1 to run" in proc.stdout
+    assert {p: os.stat(p).st_mtime_ns for p in seed0} == before
+    trial = _trial(logdir, NAMES[1])
+    with open(os.path.join(trial, "metrics.csv"), newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert [(r["kind"], r["step"]) for r in rows if r["kind"] == "resume"] == [("resume", "30")]
+    assert max(int(r["step"]) for r in rows) == 40
+    assert "resumed" in open(os.path.join(trial, "train.log")).read()
+    assert _strict_json(os.path.join(trial, "evaluation.json"))["steps"] == 40
+    assert [(r["trial"], r["total_steps"], r["steps"]) for r in _results(logdir)] == [
+        (NAMES[0], "30", "30"), (NAMES[1], "40", "40")]
+
+
+def _fake_trial(logdir, name, cot, w_en):
+    """A trial directory with an evaluation.json of one episode."""
+    mean = lambda v: {"mean": v, "episodes": 0 if v is None else 1}
+    summary = {k: mean(v) for k, v in {"cost_of_transport": cot, "success": 1.0, "speed": 0.25,
+                                        "max_abs_yaw": 0.1, "distance": 4.0, "fallen": 0.0}.items()}
+    ci = {k: {"low": v["mean"], "high": v["mean"]} for k, v in summary.items()}
+    os.makedirs(_trial(logdir, name))
+    with open(os.path.join(_trial(logdir, name), "evaluation.json"), "w") as f:
+        json.dump({"trial": name, "task": "trot", "algo": "sac", "preset": "", "seed": 0, "w_en": w_en,
+                   "total_steps": 10, "steps": 10, "train_seconds": 1.5,
+                   "evaluation": {"seeds": [100], "episodes": [{}], "summary": summary, "ci95": ci}}, f)
+
+
+def test_results_csv_leaves_undefined_values_blank(tmp_path):
+    _fake_trial(str(tmp_path), "trot_sac_seed0_wen0.0003", cot=None, w_en=None)
+    _fake_trial(str(tmp_path), "trot_energy_sac_seed0_wen0.001", cot=1.25, w_en=1e-3)
+    os.makedirs(_trial(str(tmp_path), "unfinished"))  # no evaluation.json: no row
+    rows = sweep.write_results(str(tmp_path))
+    assert len(rows) == 2
+    text = open(tmp_path / "results.csv").read()
+    assert "nan" not in text.lower() and "None" not in text
+    first, second = _results(str(tmp_path))
+    assert first["trial"] == "trot_sac_seed0_wen0.0003" and first["w_en"] == "" and first["preset"] == ""
+    assert (first["cost_of_transport"], first["cost_of_transport_low"], first["cost_of_transport_episodes"]) == \
+        ("", "", "0")
+    assert (second["w_en"], second["cost_of_transport"], second["cost_of_transport_high"]) == ("0.001", "1.25", "1.25")
+    assert "n/a" in sweep.results_table(rows)
+
+
+def test_progress_reads_only_complete_rows(tmp_path):
+    spec = {"logdir": str(tmp_path), "total_steps": 100}
+    assert sweep.progress(spec) == {"phase": "train", "step": 0}  # no metrics.csv yet
+    columns = "kind,step,updates,episodes,wall_time,return,distance,cost_of_transport,train_seconds\n"
+    with open(tmp_path / "metrics.csv", "w") as f:
+        f.write(columns + "episode,10,0,1,1.0,2.5,0.5,3.25,\n" + "episode,20,0,2,2.0,-1.0,-0.1,,\n"
+                + "eval,20,0,2,2.5,4.0,0.75,2.0,12.5\n" + "episode,30,5,3,3.0,7.")  # cut short by the writer
+    out = sweep.progress(spec)
+    assert out == {"phase": "train", "step": 20, "episodes": 2, "ep_return": -1.0, "ep_distance": -0.1,
+                   "eval_distance": 0.75, "train_seconds": 12}  # the last episode's CoT is undefined
+    assert sweep.progress(spec, tail_bytes=60)["step"] == 20  # a tail that starts inside a row
