@@ -407,10 +407,20 @@ def run_trial(spec: Dict[str, Any], report: Callable[[Dict[str, Any]], None]) ->
     return metrics
 
 
-def tune_trainable(config: Dict[str, Any], specs: Dict[str, Dict[str, Any]]) -> None:
-    """The Ray Tune function trainable: the trial named config["trial"], its progress through `tune.report`."""
+def tune_api():
+    """(report, RunConfig, FailureConfig) of the installed Ray: Tune's own since Ray 2.41, Ray Train's before (in
+    Ray 2.9-2.40 `tune.report` only raises a DeprecationWarning)."""
     from ray import tune
-    run_trial(specs[config["trial"]], tune.report)
+    if hasattr(tune, "RunConfig"):
+        return tune.report, tune.RunConfig, tune.FailureConfig
+    from ray import train
+    return train.report, train.RunConfig, train.FailureConfig
+
+
+def tune_trainable(config: Dict[str, Any], specs: Dict[str, Dict[str, Any]]) -> None:
+    """The Ray Tune function trainable: the trial named config["trial"], its progress reported to Tune."""
+    report, _, _ = tune_api()
+    run_trial(specs[config["trial"]], report)
 
 
 # ====================================================================================================================
@@ -523,6 +533,7 @@ def run_tune(specs: Sequence[Dict[str, Any]], logdir: str, cpus_per_trial: int, 
     try:
         # The trainable from the importable module, not __main__, so Ray's workers import it rather than unpickle it.
         module = importlib.import_module("laelaps_dmc.sweep")
+        _, run_config, failure_config = tune_api()
         by_name = {s["name"]: s for s in specs}
         trainable = tune.with_resources(tune.with_parameters(module.tune_trainable, specs=by_name),
                                         {"cpu": cpus_per_trial})
@@ -536,10 +547,10 @@ def run_tune(specs: Sequence[Dict[str, Any]], logdir: str, cpus_per_trial: int, 
             trainable, param_space={"trial": tune.grid_search(list(by_name))},
             tune_config=tune.TuneConfig(trial_name_creator=lambda t: t.config["trial"],
                                         trial_dirname_creator=lambda t: t.config["trial"]),
-            run_config=tune.RunConfig(
+            run_config=run_config(
                 name=time.strftime("sweep_%Y%m%dT%H%M%SZ", time.gmtime()),
                 storage_path=os.path.abspath(os.path.join(logdir, RAY_DIR)), progress_reporter=reporter,
-                verbose=1, failure_config=tune.FailureConfig(max_failures=max_failures),
+                verbose=1, failure_config=failure_config(max_failures=max_failures),
                 callbacks=[_results_callback(logdir)]))
         grid = tuner.fit()
         return [(r.config["trial"], r.error) for r in grid if r.error is not None]
