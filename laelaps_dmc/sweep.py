@@ -9,10 +9,10 @@ results table: `python -m laelaps_dmc.sweep`.
 Each trial is `laelaps_dmc.train.train` with the `RunConfig` that `python -m laelaps_dmc.train --task T --seed S
 --algo A --preset P --task_kwargs ... --total_steps N --logdir DIR/trials/<task>_<algo>_seed<S>_wen<w>` would build
 (--w_en values go into task_kwargs["w_en"]; without --w_en the task's own w_en applies and names the trial), run in a
-child process of the Tune trial (train's stop signals need a main thread; the child gets SIGTERM when its trial's
-Ray worker dies, so it writes a checkpoint first). When training ends, the child evaluates the run's policy.pt with
-`laelaps_dmc.evaluate.evaluate` over `--eval_episodes` (10) seeded episodes from `--eval_seed` (100, seeds that
-training never uses) and writes `evaluation.json` (strict JSON) into the trial directory.
+child process of the Tune trial (train's stop signals need a main thread; when the trial's Ray worker stops or dies
+the child gets one SIGTERM, so train writes its checkpoint first). When training ends, the child evaluates the
+run's policy.pt with `laelaps_dmc.evaluate.evaluate` over `--eval_episodes` (10) seeded episodes from `--eval_seed`
+(100, away from the training seeds) and writes `evaluation.json` (strict JSON) into the trial directory.
 
 The trial directories are the sweep's state, not Ray's experiment files: `--resume` resumes every unfinished trial
 from its own checkpoint.pt (a trial killed before its first checkpoint starts over) and skips every trial whose
@@ -206,7 +206,10 @@ def _clear_unresumable(logdir: str) -> None:
         if entry in (TRAIN_LOG, LOCK_FILE):
             continue
         path = os.path.join(logdir, entry)
-        shutil.rmtree(path) if os.path.isdir(path) else os.remove(path)
+        if os.path.isdir(path):
+            shutil.rmtree(path)
+        else:
+            os.remove(path)
 
 
 def _complete_rows(text: str) -> List[Dict[str, str]]:
@@ -657,8 +660,9 @@ def _check_logdir(logdir: str, resume: bool, specs: Sequence[Dict[str, Any]]) ->
     if not resume:
         existing = [s["name"] for s in specs if os.path.exists(s["logdir"])]
         if os.path.exists(os.path.join(logdir, SWEEP_FILE)) or existing:
-            raise cli.FlagError(f"--logdir {logdir} already holds a sweep{f' (trials {existing[:3]})' if existing else ''}"
-                                "; pass --resume to continue it or choose another --logdir")
+            which = f" (trials {existing[:3]})" if existing else ""
+            raise cli.FlagError(f"--logdir {logdir} already holds a sweep{which}; pass --resume to continue it or "
+                                "choose another --logdir")
         return
     for spec in specs:
         if os.path.exists(os.path.join(spec["logdir"], train.CHECKPOINT_FILE)) and not is_complete(spec):

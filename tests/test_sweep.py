@@ -51,7 +51,7 @@ def _trial(logdir, name):
 def swept(tmp_path_factory):
     pytest.importorskip("ray.tune", reason="the sweep runs on Ray Tune: pip install 'laelaps_dmc[sweep]'")
     logdir = str(tmp_path_factory.mktemp("sweep") / "s")
-    proc, seconds = _sweep(*TINY, "--seeds", "0,1", "--total_steps", "30", "--logdir", logdir)
+    proc, _ = _sweep(*TINY, "--seeds", "0,1", "--total_steps", "30", "--logdir", logdir)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     return logdir, proc
 
