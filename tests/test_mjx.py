@@ -147,6 +147,7 @@ def test_energy_and_every_reward_variant_equal_the_numpy_ones():
     np.testing.assert_allclose(got, (want.mechanical, want.electrical, want.joint_accel_integral), rtol=1e-12)
     assert set(lmjx.JAX_REWARDS) == set(rewards.REWARDS), "every registry variant needs a JAX twin"
     weights = rewards.RewardWeights()
+    reward_by_index = jax.jit(lmjx.reward_by_index)  # one compilation for every variant: the index is data
     for _ in range(20):
         record = rewards.StepRecord(e_act=rng.uniform(0, 200), e_el=rng.uniform(0, 100),
                                     joint_accel_integral=rng.uniform(0, 3e4), dx=rng.normal(0, 0.2),
@@ -155,7 +156,7 @@ def test_energy_and_every_reward_variant_equal_the_numpy_ones():
         jax_record = lmjx.Record(**{k: jnp.asarray(getattr(record, k)) for k in lmjx.Record._fields})
         for index, name in enumerate(lmjx.JAX_REWARD_NAMES):
             reward, channels = rewards.get(name)(record, weights)
-            got_reward, got_channels = lmjx.reward_by_index(index, jax_record, params.weights)
+            got_reward, got_channels = reward_by_index(jnp.asarray(index), jax_record, params.weights)
             assert float(got_reward) == pytest.approx(reward, rel=1e-12, abs=1e-12), name
             for channel, value in channels.items():
                 assert float(got_channels[channel]) == pytest.approx(value, rel=1e-12, abs=1e-12), (name, channel)
@@ -268,7 +269,7 @@ def test_torchrl_env_is_a_drop_in_with_per_environment_resets():
     out = env.reset(nxt)
     assert out["step_count"].squeeze(-1).tolist() == [1, 0, 1, 1]
     np.testing.assert_array_equal(out["observation"][[0, 2, 3]].numpy(), td["next", "observation"][[0, 2, 3]].numpy())
-    assert int(base.trot.state.steps[1]) == 0 and base.trot.state.steps[[0, 2, 3]].tolist() == [1, 1, 1]
+    assert np.asarray(base.trot.state.steps).tolist() == [1, 0, 1, 1]
 
 
 def test_collector_and_sac_learner_write_a_usable_policy(tmp_path):
@@ -280,7 +281,7 @@ def test_collector_and_sac_learner_write_a_usable_policy(tmp_path):
     config = LearnerConfig(batch_size=4, buffer_size=64, hidden_sizes=(16, 16), learning_starts=0)
     learner = learners.make_learner(config, eval_env)
     collector = make_mjx_collector("trot_energy", learner.policy, num_envs=N, frames_per_batch=2 * N,
-                                   init_random_frames=N, seed=1, float64=True)
+                                   init_random_frames=2 * N, seed=1, float64=True)
     replay = make_replay_buffer(64, 4)
     frames = 0
     for batch in collector:
