@@ -11,6 +11,8 @@
     if __name__ == "__main__":
         cli.run(main)
 
+(or, with `define_flags(fv)` and `run(f)` in the tool, `cli.run_tool(define_flags, run)`).
+
 What `run` adds to `absl.app.run`:
   * `--help` prints the tool's flags and exits 0 (absl exits 1);
   * a `FlagError`, `ValueError` or `FileNotFoundError` from `main` prints one line,
@@ -99,6 +101,20 @@ def _parse_flags(argv: list) -> list:
     except flags.Error as e:
         print(f"{tool_name(argv[0])}: error: {e}", file=sys.stderr, flush=True)
         sys.exit(USAGE_EXIT)
+
+
+def run_tool(define_flags: Callable, run_flags: Callable, positional: int = 0) -> None:
+    """The `__main__` of a tool: its flags defined on absl's FLAGS, then `run_flags(FLAGS, *positional_args)`.
+
+    A tool module keeps `define_flags(fv)` and `run(f, ...)` (tests call them on a fresh `flags.FlagValues`); its
+    last lines are `if __name__ == "__main__": cli.run_tool(define_flags, run)`.
+    """
+    define_flags(flags.FLAGS)
+
+    def main(argv):
+        return run_flags(flags.FLAGS, *no_positional_args(argv, allowed=positional))
+
+    run(main)
 
 
 def run(main: Callable[[list], Optional[int]], argv: Optional[Sequence[str]] = None) -> None:

@@ -751,11 +751,5 @@ def run(f, data: Optional[str] = None) -> int:
     return 0
 
 
-def main(argv):
-    data = cli.no_positional_args(argv, allowed=1)
-    return run(flags.FLAGS, data[0] if data else None)
-
-
 if __name__ == "__main__":
-    define_flags()
-    cli.run(main)
+    cli.run_tool(define_flags, run, positional=1)

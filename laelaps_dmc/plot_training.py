@@ -175,11 +175,5 @@ def run(f, logdir: Optional[str] = None) -> int:
     return 0
 
 
-def main(argv):
-    logdir = cli.no_positional_args(argv, allowed=1)
-    return run(flags.FLAGS, logdir[0] if logdir else None)
-
-
 if __name__ == "__main__":
-    define_flags()
-    cli.run(main)
+    cli.run_tool(define_flags, run, positional=1)

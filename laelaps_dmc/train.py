@@ -539,12 +539,11 @@ def _loop(run: Run) -> bool:
     return stop.requested
 
 
-def main(argv):
-    cli.no_positional_args(argv)
-    cfg, explicit = config_from_flags(flags.FLAGS)
-    train(cfg, resume=flags.FLAGS.resume, explicit=explicit)
+def run(f: flags.FlagValues):
+    """The tool on parsed flag values `f`."""
+    cfg, explicit = config_from_flags(f)
+    train(cfg, resume=f.resume, explicit=explicit)
 
 
 if __name__ == "__main__":
-    define_flags()
-    cli.run(main)
+    cli.run_tool(define_flags, run)
