@@ -177,7 +177,7 @@ def evaluate(task: str, policy_spec, episodes: int = 10, seed: int = 100, task_k
 
 def report_json(results: List[Dict]) -> str:
     """The report as strict JSON: raises ValueError if a NaN or an infinity slipped in."""
-    return json.dumps(results, allow_nan=False, indent=1)
+    return json.dumps(results, allow_nan=False)
 
 
 # ------------------------------------------------------------------------------------------------------- plots
