@@ -184,10 +184,10 @@ def test_the_physics_heightfield_is_the_arenas_ground_height():
     env = _env("rough_trot_energy", 3, amplitude=0.05)
     arena, physics = env.task.arena, env.physics
     rng = np.random.default_rng(0)
-    geom = np.zeros(1, np.int32)
-    for x, y in zip(rng.uniform(0.5, 5.5, 50), rng.uniform(-1.4, 1.4, 50)):
-        distance = mujoco.mj_ray(physics.model.ptr, physics.data.ptr, np.array([x, y, 1.0]), np.array([0, 0, -1.0]),
-                                 None, 1, -1, geom)
+    hfield = physics.bind(arena.ground_geoms[0]).element_id
+    for x, y in zip(rng.uniform(-0.9, 6.9, 100), rng.uniform(-1.9, 1.9, 100)):
+        distance = mujoco.mj_rayHfield(physics.model.ptr, physics.data.ptr, hfield, np.array([x, y, 1.0]),
+                                       np.array([0, 0, -1.0]))
         assert 1.0 - distance == pytest.approx(arena.ground_height(x, y), abs=1e-3)
     # The spawn patch is level and the robot stands home_height above it.
     assert arena.ground_height(0.0, 0.0) == 0.0 and arena.ground_height(0.3, -0.2) == 0.0
