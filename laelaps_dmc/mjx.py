@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-import math
+import warnings
 from typing import Any, Dict, NamedTuple, Optional, Tuple
 
 import mujoco
@@ -57,6 +57,14 @@ IMU_CHANNELS = 9
 NOMINAL_ACTION = np.tile(NOMINAL_LEG_ACTION, 4)
 #: Reward variant -> index into `JAX_REWARD_NAMES` (the index is data, so all variants share one compilation).
 JAX_REWARD_NAMES = tuple(rewards.REWARDS)
+
+
+def _LAPACK_DEADLOCK(version: str) -> bool:
+    """jax 0.10.0-0.11.0 run batched CPU LAPACK kernels on XLA's intra-op pool and block on it: a batch-64 agent step
+    hung here with every thread parked (gdb: `lapack_dpotrf_ffi` -> `ParallelBatchMap` -> `BlockingCounter::Wait`);
+    jax 0.9.x has no such path and 0.11.1 compiles it out of open-source builds."""
+    parts = tuple(int(p) for p in version.split(".")[:3] if p.isdigit())
+    return (0, 10, 0) <= parts <= (0, 11, 0)
 
 
 # ====================================================================================================================
@@ -581,6 +589,10 @@ class BatchedTrot:
             raise ValueError(f"num_envs={num_envs} must be >= 1")
         if float64 is None:
             float64 = bool(jax.config.jax_enable_x64) or jax.default_backend() == "cpu"
+        if jax.default_backend() == "cpu" and _LAPACK_DEADLOCK(jax.__version__):
+            warnings.warn(f"jax {jax.__version__} on the CPU: its batched LAPACK Cholesky (the Newton solver's) can "
+                          "deadlock (seen here at num_envs=64); use jax < 0.10 or >= 0.11.1 (pip install "
+                          "'laelaps_dmc[mjx]' picks one)", RuntimeWarning, stacklevel=2)
         if float64 and not jax.config.jax_enable_x64:
             jax.config.update("jax_enable_x64", True)
         self.float_dtype = jnp.float64 if float64 else jnp.float32
