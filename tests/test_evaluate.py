@@ -10,6 +10,7 @@ from absl import flags
 
 from laelaps_dmc import cli, evaluate, metrics, statistics
 from laelaps_dmc import policy as policy_lib
+from laelaps_dmc.controller import NOMINAL_LEG_ACTION
 
 #: 2 agent steps per episode.
 SHORT = {"time_limit": 1.0}
@@ -131,7 +132,7 @@ def test_bootstrap_interval_is_seeded_deterministic_and_covers_the_mean():
 def test_cli_writes_strict_json_with_intervals_and_unique_labels(tmp_path, capsys):
     a, b = tmp_path / "run_a", tmp_path / "run_b"
     a.mkdir(), b.mkdir()
-    pa, pb = _constant_file(a, [-0.04, -0.52, 0.06] * 4), _constant_file(b, [-0.06, -0.52, 0.08] * 4)
+    pa, pb = _constant_file(a, np.tile(NOMINAL_LEG_ACTION, 4)), _constant_file(b, [-0.06, -0.52, 0.08] * 4)
     out = tmp_path / "report"
     assert evaluate.run(_flags("--policy", f"nominal,constant:{pa},constant:{pb}", "--episodes", "2",
                                "--task_kwargs", json.dumps(SHORT), "--output_dir", str(out))) == 0
