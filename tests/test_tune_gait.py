@@ -102,3 +102,11 @@ def test_command_line_error_is_one_line_with_status_2():
     assert proc.returncode == 2
     assert proc.stderr.strip().splitlines() == [
         "python -m laelaps_dmc.tune_gait: error: --episodes=0 is not allowed; expected an integer >= 1"]
+
+
+def test_two_worker_processes_give_the_serial_search(tmp_path):
+    args = ["--task_kwargs", SHORT, "--episodes", "2", "--popsize", "2", "--generations", "1"]
+    tune_gait.run(_flags(*args, "--output", str(tmp_path / "serial.json")))
+    tune_gait.run(_flags(*args, "--num_workers", "2", "--output", str(tmp_path / "parallel.json")))
+    serial, parallel = (json.loads((tmp_path / f"{n}.json").read_text()) for n in ("serial", "parallel"))
+    assert parallel["action"] == serial["action"] and parallel["episodes"] == serial["episodes"]
