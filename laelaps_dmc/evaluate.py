@@ -1,7 +1,8 @@
 """Evaluate policies on a trotting task: means over seeded episodes with 95 % bootstrap intervals, and the plots of
 the paper's section 4.
 
-    python -m laelaps_dmc.evaluate --policy nominal,constant:agents/tuned_gait/gait.json,agents/trot_energy_sac/policy.pt \
+    python -m laelaps_dmc.evaluate \
+        --policy nominal,constant:agents/tuned_gait/gait.json,agents/trot_energy_sac/policy.pt \
         --output_dir reports/trot_energy
 
 Policies (`--policy`, comma-separated): `nominal` (the task's constant action), `random` (uniform, seeded per

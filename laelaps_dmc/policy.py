@@ -179,7 +179,8 @@ def random_policy(env, seed: Optional[int] = None) -> PolicyFn:
 
 
 def make_policy(spec, env, seed: Optional[int] = None) -> PolicyFn:
-    """A policy from `spec`: "nominal", "random" (seeded by `seed`), `constant:PATH.json`, a policy.pt path, or a callable.
+    """A policy from `spec`: "nominal", "random" (seeded by `seed`), `constant:PATH.json`, a policy.pt path, or a
+    callable.
 
     Raises FileNotFoundError / ValueError naming the bad spec.
     """
@@ -226,7 +227,8 @@ def load_constant_action(path, lower=None, upper=None) -> np.ndarray:
     try:
         action = np.asarray(data["action"], dtype=np.float64)
     except (TypeError, ValueError):
-        raise ValueError(f"constant-action file {path}: \"action\" must be 12 numbers, got {data['action']!r}") from None
+        raise ValueError(f"constant-action file {path}: \"action\" must be 12 numbers, "
+                         f"got {data['action']!r}") from None
     if action.shape != (12,):
         raise ValueError(f"constant-action file {path}: \"action\" has shape {action.shape}; expected (12,): "
                          "(x0, y0, a) for RF, RH, LF, LH")

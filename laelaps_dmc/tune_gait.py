@@ -63,15 +63,19 @@ def define_flags(fv: flags.FlagValues = flags.FLAGS) -> None:
                         "(default: <output without .json>_evaluations.jsonl)", flag_values=fv)
     flags.DEFINE_enum("space", "same", list(SPACES), "which legs share one (x0, y0, a)", flag_values=fv)
     flags.DEFINE_integer("episodes", 5, "seeded episodes per candidate", flag_values=fv)
-    flags.DEFINE_integer("episode_seed", 0, "seed of the first episode (episodes use episode_seed, +1, ...)", flag_values=fv)
+    flags.DEFINE_integer("episode_seed", 0, "seed of the first episode (episodes use episode_seed, +1, ...)",
+                         flag_values=fv)
     flags.DEFINE_integer("popsize", 8, "CMA-ES population size (candidates per generation)", flag_values=fv)
     flags.DEFINE_integer("generations", 20, "CMA-ES generations (stops earlier if CMA-ES converges)", flag_values=fv)
-    flags.DEFINE_float("sigma0", 0.2, "initial CMA-ES step size, in units of each parameter's bound range", flag_values=fv)
-    flags.DEFINE_list("start", ["-0.04", "-0.52", "0.06"], "initial mean (x0, y0, a) [m], used for every leg group", flag_values=fv)
+    flags.DEFINE_float("sigma0", 0.2, "initial CMA-ES step size, in units of each parameter's bound range",
+                       flag_values=fv)
+    flags.DEFINE_list("start", ["-0.04", "-0.52", "0.06"], "initial mean (x0, y0, a) [m], used for every leg group",
+                      flag_values=fv)
     flags.DEFINE_float("failure_cost", 5.0, "cost of an episode that misses the goal is failure_cost * "
                        "(2 - progress), progress = min(dx, goal) / goal in [0, 1]", flag_values=fv)
     flags.DEFINE_integer("seed", 0, "CMA-ES seed", flag_values=fv)
-    flags.DEFINE_integer("num_workers", 1, "processes that run episodes in parallel (results do not depend on it)", flag_values=fv)
+    flags.DEFINE_integer("num_workers", 1, "processes that run episodes in parallel (results do not depend on it)",
+                         flag_values=fv)
     flags.DEFINE_integer("runners_up", 5, "how many runners-up to print and store", flag_values=fv)
     flags.DEFINE_boolean("progress", True, "show a tqdm progress bar over episodes", flag_values=fv)
 

@@ -65,7 +65,8 @@ def test_constant_policy_file_runs_exactly_like_the_same_action(tmp_path):
     ("not json", "not valid JSON"),
     ('{"actions": []}', 'no "action"'),
     ('{"action": [0.0, -0.5, 0.05]}', r"shape \(3,\)"),
-    ('{"action": [NaN, -0.5, 0.05, 0, -0.5, 0.05, 0, -0.5, 0.05, 0, -0.5, 0.05]}', "non-finite entries at indices \\[0\\]"),
+    ('{"action": [NaN, -0.5, 0.05, 0, -0.5, 0.05, 0, -0.5, 0.05, 0, -0.5, 0.05]}',
+     "non-finite entries at indices \\[0\\]"),
     ('{"action": [0.0, -0.5, 0.5, 0, -0.5, 0.05, 0, -0.5, 0.05, 0, -0.5, 0.05]}', r"\[2\]=0.5 not in \[0, 0.1\]"),
 ])
 def test_bad_constant_files_are_refused_with_the_reason(tmp_path, content, match):
