@@ -36,7 +36,7 @@ from __future__ import annotations
 import json
 import multiprocessing
 import os
-import sys
+import shlex
 from typing import Dict, List, Optional, Sequence
 
 os.environ.setdefault("MUJOCO_GL", "egl")
@@ -324,7 +324,13 @@ def check_flags(f) -> tuple:
     return specs, policy_labels(specs), task_kwargs, env
 
 
-def run(f, command: str = "python -m laelaps_dmc.evaluate") -> int:
+def command_line(f) -> str:
+    """The command that reproduces a run: the flags given on the command line, shell-quoted."""
+    given = sorted({f[name].name for name in f if f[name].present})
+    return " ".join(["python -m laelaps_dmc.evaluate"] + [shlex.quote(f[name].serialize()) for name in given])
+
+
+def run(f) -> int:
     """The tool on parsed flag values `f`."""
     specs, labels, task_kwargs, env = check_flags(f)
     results = [evaluate(f.task, s, f.episodes, f.seed, task_kwargs, f.num_workers, f.bootstrap_resamples,
@@ -338,16 +344,10 @@ def run(f, command: str = "python -m laelaps_dmc.evaluate") -> int:
         with open(os.path.join(f.output_dir, "report.json"), "w") as fh:
             fh.write(text + "\n")
         with open(os.path.join(f.output_dir, "report.md"), "w") as fh:
-            fh.write(report_markdown(results, f.task, command))
+            fh.write(report_markdown(results, f.task, command_line(f)))
         print(f"wrote {f.output_dir}/report.md, report.json, evaluation.png")
     return 0
 
 
-def main(argv):
-    cli.no_positional_args(argv)
-    return run(flags.FLAGS, "python -m laelaps_dmc.evaluate " + " ".join(sys.argv[1:]))
-
-
 if __name__ == "__main__":
-    define_flags()
-    cli.run(main)
+    cli.run_tool(define_flags, run)

@@ -226,13 +226,6 @@ def run(f) -> int:
     return 0
 
 
-def main(argv):
-    from laelaps_dmc import cli
-    cli.no_positional_args(argv)
-    return run(flags.FLAGS)
-
-
 if __name__ == "__main__":
     from laelaps_dmc import cli as _cli
-    define_flags()
-    _cli.run(main)
+    _cli.run_tool(define_flags, run)

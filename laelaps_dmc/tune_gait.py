@@ -373,11 +373,5 @@ def run(f) -> int:
     return 0
 
 
-def main(argv):
-    cli.no_positional_args(argv)
-    return run(flags.FLAGS)
-
-
 if __name__ == "__main__":
-    define_flags()
-    cli.run(main)
+    cli.run_tool(define_flags, run)

@@ -149,6 +149,7 @@ def test_cli_writes_strict_json_with_intervals_and_unique_labels(tmp_path, capsy
     assert report[0]["episodes"] == report[1]["episodes"]  # the same action as the nominal
     md = (out / "report.md").read_text()
     assert "constant:run_b/gait" in md and "95 %" in md
+    assert "`python -m laelaps_dmc.evaluate --episodes=2 --output_dir=" in md  # the command that reproduces it
     assert (out / "evaluation.png").stat().st_size > 10_000
 
 
