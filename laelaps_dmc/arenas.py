@@ -166,7 +166,7 @@ class Treadmill(TrottingArena):
 
     _BELT_ARMATURE = 1e6
 
-    def _build(self, name: str = "treadmill", belt_speed: float = 0.15, deck_length: float = 3.0,
+    def _build(self, name: str = "treadmill", belt_speed: float = 0.25, deck_length: float = 3.0,
                deck_width: float = 1.0, deck_height: float = 0.10):
         super()._build(name=name)
         self._belt_speed = _check_number("Treadmill", "belt_speed", belt_speed, 0.0, MAX_BELT_SPEED)

@@ -153,7 +153,7 @@ def test_nominal_action_stays_on_the_treadmill():
     assert env.task.arena.on_track(env.physics, env.physics.bind(env.task.robot.trunk).xpos[:2])
     # Progress counts relative to the belt: the belt's travel plus the trunk's displacement.
     belt = env.task.arena.progress_offset(env.physics)
-    assert belt == pytest.approx(0.15 * 10, rel=0.02)
+    assert belt == pytest.approx(0.25 * 10, rel=0.02)
     trunk_dx = env.physics.bind(env.task.robot.trunk).xpos[0]
     assert env.task.metrics["distance"] == pytest.approx(belt + trunk_dx, abs=0.01)
 
