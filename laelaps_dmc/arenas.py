@@ -302,8 +302,8 @@ class RoughFloor(TrottingArena):
 
     The terrain is drawn and written into `physics.model.hfield_data` by `initialize_ground`, which the task calls
     at every episode start before spawning the robot, with no recompile: MuJoCo's collision reads the data at run
-    time, and the new data is uploaded to a renderer's context when one exists. (A recompile per episode costs
-    ~46 ms against 0.6 ms for the in-place reset, BUILD_NOTES.md.)
+    time, and the new data is uploaded to a renderer's context when one exists. (A reset with a recompile costs
+    ~40-50 ms, the in-place one ~4-5 ms, nearly all of it the draw; BUILD_NOTES.md.)
 
     Args:
       amplitude: largest |height| of the bumps [m], in (0, `MAX_ROUGH_AMPLITUDE`].
