@@ -398,7 +398,9 @@ class RoughFloor(TrottingArena):
         j, i = min(int(u), self._ncol - 2), min(int(v), self._nrow - 2)
         fu, fv = u - j, v - i
         h = self._heights
-        return float((1 - fv) * ((1 - fu) * h[i, j] + fu * h[i, j + 1]) + fv * ((1 - fu) * h[i + 1, j] + fu * h[i + 1, j + 1]))
+        below = (1 - fu) * h[i, j] + fu * h[i, j + 1]
+        above = (1 - fu) * h[i + 1, j] + fu * h[i + 1, j + 1]
+        return float((1 - fv) * below + fv * above)
 
     def on_track(self, physics, xy) -> bool:
         """Whether (x, y) [m] lies over the heightfield, 0.5 m clear of its edges (the legs reach 0.4 m)."""

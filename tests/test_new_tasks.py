@@ -251,7 +251,8 @@ def test_randomisation_draws_within_the_fractions_seeded_per_episode():
     plain = _env("trot_energy")
     nominal_mass = np.array(plain.physics.bind(plain.task.robot.mjcf_model.find_all("body")).mass)
     np.testing.assert_allclose(bodies.mass, nominal_mass * draw.mass)
-    assert physics.bind(task.arena.ground_geoms).friction[0, 0] == pytest.approx(arenas.GROUND_FRICTION[0] * draw.friction)
+    friction = physics.bind(task.arena.ground_geoms).friction[0, 0]
+    assert friction == pytest.approx(arenas.GROUND_FRICTION[0] * draw.friction)
     np.testing.assert_allclose(task.controller.kp, controller.per_actuator(controller.DEFAULT_KP) * draw.kp)
     # E_el of eq. (6) uses this robot's K_T and R.
     env.step(task.nominal_action)
