@@ -122,8 +122,8 @@ def test_nominal_gait_walks_3_s_on_the_slope(slope):
     trunk = env.physics.bind(task.robot.trunk)
     # Spawned pitched with the incline, toes just above it.
     toes = env.physics.bind(task.robot.toes)
-    clearance = [z - r - task.arena.ground_height(x, y) * 1 for (x, y, z), r in zip(toes.xpos, toes.size[:, 0])]
-    assert np.all(np.abs(np.array(clearance) * np.cos(theta)) < 0.01)
+    clearance = [z - r - task.arena.ground_height(x, y) for (x, y, z), r in zip(toes.xpos, toes.size[:, 0])]
+    assert np.all(np.abs(clearance) < 0.01)  # vertical gap of each toe sphere above the incline [m]
     start = trunk.xpos.copy()
     for _ in range(6):
         ts = env.step(task.nominal_action)
@@ -246,7 +246,8 @@ def test_randomisation_draws_within_the_fractions_seeded_per_episode():
     draw = task.randomization_draw
     for factors, fraction in ((draw.mass, 0.1), (draw.torque_constant, 0.1), (draw.resistance, 0.2),
                               (draw.kp, 0.2), (draw.kv, 0.2), (np.array([draw.friction]), 0.3)):
-        assert np.all(np.abs(factors - 1) <= fraction) and np.std(factors) > 0 or factors.size == 1
+        assert np.all(np.abs(factors - 1) <= fraction)
+        assert factors.size == 1 or np.std(factors) > 0  # one factor per body / actuator
     bodies = physics.bind(task.robot.mjcf_model.find_all("body"))
     plain = _env("trot_energy")
     nominal_mass = np.array(plain.physics.bind(plain.task.robot.mjcf_model.find_all("body")).mass)
