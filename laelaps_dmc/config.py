@@ -21,6 +21,8 @@ from laelaps_dmc.planner import TrotPlanner
 from laelaps_dmc import randomization as randomization_lib
 from laelaps_dmc.randomization import DomainRandomization
 
+#: Physics backends of the training environments (RunConfig.backend).
+BACKENDS = ("mujoco", "mjx")
 #: Version of the config.json layout (1: the flat dict written before the typed configurations).
 CONFIG_VERSION = 2
 
@@ -244,6 +246,12 @@ class RunConfig:
     """Environment processes feeding the one learner (> 1: MultiSyncCollector)."""
     frames_per_batch: int = 10
     """Environment steps per collector batch; its gradient steps follow it. A multiple of num_workers."""
+    backend: str = "mujoco"
+    """Physics of the training environments: mujoco (C MuJoCo, num_workers processes) or mjx (one batched MJX
+    program of num_envs robots on JAX's default device, `laelaps_dmc.mjx`; the paper's four level-ground tasks;
+    evaluation stays on MuJoCo)."""
+    num_envs: int = 1
+    """Robots per MJX batch (--backend mjx); frames_per_batch must be a multiple of it."""
     async_collection: bool = False
     """Collect in worker processes while the learner updates (both cores busy; the policy lags by a batch or two)
     instead of alternating collection and updates."""
@@ -274,12 +282,20 @@ class RunConfig:
     """The learner's hyper-parameters."""
 
     def __post_init__(self):
-        for name in ("total_steps", "num_workers", "frames_per_batch", "eval_episodes", "checkpoint_every"):
+        for name in ("total_steps", "num_workers", "num_envs", "frames_per_batch", "eval_episodes",
+                     "checkpoint_every"):
             if int(getattr(self, name)) < 1:
                 raise ValueError(f"{name}={getattr(self, name)!r} must be an integer >= 1")
         for name in ("eval_every_seconds", "max_train_seconds"):
             if not math.isfinite(getattr(self, name)) or getattr(self, name) < 0:
                 raise ValueError(f"{name}={getattr(self, name)!r} must be a finite number of seconds >= 0")
+        if self.backend not in BACKENDS:
+            raise ValueError(f"backend={self.backend!r}; valid backends: {list(BACKENDS)}")
+        if self.backend == "mjx" and (self.frames_per_batch % self.num_envs or self.num_workers != 1
+                                      or self.async_collection):
+            raise ValueError(f"backend='mjx' batches num_envs={self.num_envs} robots in one process: frames_per_batch "
+                             f"({self.frames_per_batch}) must be a multiple of it, with num_workers=1 and no "
+                             "async_collection")
         if self.preset and self.preset not in PRESETS:
             raise ValueError(f"preset={self.preset!r}; valid presets: {sorted(PRESETS)}")
         if self.frames_per_batch % self.num_workers:

@@ -51,8 +51,9 @@ load_checkpoint, check_checkpoint = checkpoints.load_checkpoint, checkpoints.che
 _LOWER_BOUNDS = {"total_steps": 1, "num_workers": 1, "frames_per_batch": 1, "eval_every": 0, "eval_episodes": 1,
                  "checkpoint_every": 1, "torch_threads": 0, "buffer_size": 1, "batch_size": 1, "learning_starts": 0,
                  "lr": 0.0, "utd_ratio": 0.0, "alpha_init": 0.0, "eval_every_seconds": 0.0,
-                 "max_train_seconds": 0.0}
-_ENUMS = {"task": TASKS, "activation": ("relu", "tanh", "elu"), "preset": ("",) + tuple(config_lib.PRESETS)}
+                 "max_train_seconds": 0.0, "num_envs": 1}
+_ENUMS = {"task": TASKS, "activation": ("relu", "tanh", "elu"), "preset": ("",) + tuple(config_lib.PRESETS),
+          "backend": config_lib.BACKENDS}
 _JSON_FIELDS = ("task_kwargs", "environment_kwargs")
 
 
@@ -482,11 +483,21 @@ def _loop(run: Run) -> bool:
     env_kwargs = env_arguments(cfg)
     learning_starts = cfg.learner.learning_starts
     # Seeds of the collector envs differ per resume so a resumed run does not replay the same episodes.
-    collector = agent_lib.make_collector(
-        agent_lib.env_factory(cfg.task, None, **env_kwargs), run.learner.policy, num_workers=cfg.num_workers,
-        frames_per_batch=cfg.frames_per_batch, init_random_frames=max(0, learning_starts - counters["step"]),
-        total_frames=-1, seed=cfg.seed + 1000 * counters["resumes"], device=cfg.device,
-        asynchronous=cfg.async_collection)
+    seed, random_frames = cfg.seed + 1000 * counters["resumes"], max(0, learning_starts - counters["step"])
+    if cfg.backend == "mjx":
+        try:
+            from laelaps_dmc.mjx_torchrl import make_mjx_collector
+            collector = make_mjx_collector(
+                cfg.task, run.learner.policy, num_envs=cfg.num_envs, frames_per_batch=cfg.frames_per_batch,
+                init_random_frames=random_frames, seed=seed, device=cfg.device, task_kwargs=cfg.task_kwargs,
+                environment_kwargs=cfg.environment_kwargs, action_prior=env_kwargs["action_prior"])
+        except (ImportError, ValueError) as e:
+            raise cli.FlagError(f"--backend mjx: {e}") from None
+    else:
+        collector = agent_lib.make_collector(
+            agent_lib.env_factory(cfg.task, None, **env_kwargs), run.learner.policy, num_workers=cfg.num_workers,
+            frames_per_batch=cfg.frames_per_batch, init_random_frames=random_frames, total_frames=-1, seed=seed,
+            device=cfg.device, asynchronous=cfg.async_collection)
     pbar = _progress_bar(run)
     t_start, step_start = time.time(), counters["step"]
     timing = {"collect": 0.0, "learn": 0.0}  # seconds waiting for batches / in gradient steps + weight sync
