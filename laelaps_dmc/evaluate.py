@@ -204,13 +204,13 @@ def plot(results: List[Dict], path: str, action_low=None, action_high=None):
             ax_xy.plot(xy[:, 0], xy[:, 1], color=c, alpha=1.0 if j == 0 else 0.3, label=label if j == 0 else None)
             ax_yaw.plot(ep["trace"]["time"], ep["trace"]["yaw"], color=c, alpha=1.0 if j == 0 else 0.3,
                         label=label if j == 0 else None)
-        act = np.asarray(tr["actions"]).reshape(-1, 4, 3)
+        act = np.asarray(tr["actions"])[:, :12].reshape(-1, 4, 3)  # (x0, y0, a) per leg; gains tasks add 4
         for leg, marker in zip(range(4), "os^v"):
             ax_c.scatter(act[:, leg, 0], act[:, leg, 1], s=12, color=c, marker=marker,
                          label=f"{label} {LEGS[leg]}" if i == 0 or leg == 0 else None)
             ax_a.plot(t[:-1], act[:, leg, 2], color=c, alpha=0.7)
     if action_low is not None:
-        lo, hi = np.asarray(action_low).reshape(4, 3)[0], np.asarray(action_high).reshape(4, 3)[0]
+        lo, hi = np.asarray(action_low)[:12].reshape(4, 3)[0], np.asarray(action_high)[:12].reshape(4, 3)[0]
         ax_c.add_patch(plt.Rectangle((lo[0], lo[1]), hi[0] - lo[0], hi[1] - lo[1], fill=False, color="k"))
     _plot_cot(ax_cot, results, colours)
     for ax, title, xl, yl in ((ax_en, "energy per agent step, first episode (Fig. 5)", "time [s]", "energy [J]"),

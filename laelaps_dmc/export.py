@@ -148,12 +148,16 @@ def export(policy_path, output: str) -> Policy:
 
 
 def max_difference(onnx_path: str, policy: Policy, observations: np.ndarray) -> float:
-    """Largest |onnxruntime action - load_policy action| [m] over the rows of `observations` (n, obs_dim)."""
+    """Largest |onnxruntime action - load_policy action| / max(1, |bound|) over the rows of `observations`
+    (n, obs_dim): metres for the eq. (10) entries."""
     import onnxruntime as ort
     session = ort.InferenceSession(onnx_path, providers=["CPUExecutionProvider"])
     onnx_actions = session.run([OUTPUT_NAME], {INPUT_NAME: np.asarray(observations, np.float32)})[0]
     reference = np.stack([policy(row) for row in observations])
-    return float(np.max(np.abs(onnx_actions.astype(np.float64) - reference)))
+    # Per entry in units of max(1, |bound|): metres stay metres (bounds < 1 m), and a 16-number gains action's
+    # stiffness (up to 5000 N m/rad, float32 spacing ~5e-4) is compared relative to its size.
+    scale = np.maximum(1.0, np.maximum(np.abs(policy.action_low), np.abs(policy.action_high)))
+    return float(np.max(np.abs(onnx_actions.astype(np.float64) - reference) / scale))
 
 
 def random_observations(n: int, obs_dim: int, seed: int = 0) -> np.ndarray:

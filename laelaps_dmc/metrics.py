@@ -61,6 +61,18 @@ RECORD_METRICS = (
     Metric("return", "1", "sum of the episode's rewards"),
     Metric("steps", "1", "agent steps in the episode (0.5 s each by default)"),
 )
+#: Extra metrics of the tasks beyond the paper (a task lists its own in `Trot.extra_metrics`).
+GAIN_METRICS = (
+    Metric("step_kp_hip", "N m/rad", "PV stiffness of the hips during the last agent step (trot_energy_gains)"),
+    Metric("step_kv_hip", "N m s/rad", "PV damping of the hips during the last agent step (trot_energy_gains)"),
+    Metric("step_kp_knee", "N m/rad", "PV stiffness of the knees during the last agent step (trot_energy_gains)"),
+    Metric("step_kv_knee", "N m s/rad", "PV damping of the knees during the last agent step (trot_energy_gains)"),
+)
+SLOPE_METRICS = (
+    Metric("height_gain", "m", "rise of the trunk since the episode start (world z; negative downhill)"),
+    Metric("cost_of_transport_net", "1", "(E_tot - m g height_gain) / (m g distance): the CoT without the "
+           "potential energy gained; -1.0 when distance <= 0 (undefined)"),
+)
 REWARD_CHANNEL_PREFIX = "reward_"
 
 #: Keys of an episode record, in report / CSV column order.
@@ -68,7 +80,7 @@ EPISODE_KEYS = tuple(m.name for m in RECORD_METRICS + EPISODE_METRICS)
 #: Keys of `Trot.metrics` before the reward channels (which depend on the task's reward function).
 TASK_METRIC_KEYS = tuple(m.name for m in EPISODE_METRICS + STEP_METRICS)
 
-_BY_NAME = {m.name: m for m in EPISODE_METRICS + STEP_METRICS + RECORD_METRICS}
+_BY_NAME = {m.name: m for m in EPISODE_METRICS + STEP_METRICS + RECORD_METRICS + GAIN_METRICS + SLOPE_METRICS}
 
 
 def describe(name: str) -> Metric:
@@ -115,7 +127,8 @@ def episode_record(task_metrics: Mapping[str, Any], episode_return: float, steps
 
 def markdown_table(names=None) -> str:
     """The schema as a markdown table (docs/metrics)."""
-    names = names or [m.name for m in RECORD_METRICS + EPISODE_METRICS + STEP_METRICS]
+    names = names or [m.name for m in RECORD_METRICS + EPISODE_METRICS + STEP_METRICS + GAIN_METRICS
+                      + SLOPE_METRICS]
     rows = ["| metric | unit | meaning |", "|---|---|---|"]
     rows += [f"| `{m.name}` | {m.unit} | {m.meaning} |" for m in map(describe, names)]
     return "\n".join(rows)

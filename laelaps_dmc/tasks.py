@@ -361,13 +361,8 @@ class Trot(composer.Task):
         return self._failed or self._reached_goal
 
 
-#: The gains `GainTrot` reports, in its action's order (`controller.GAIN_NAMES`).
-GAIN_METRICS = (
-    metrics_lib.Metric("step_kp_hip", "N m/rad", "PV stiffness of the hips during the last agent step"),
-    metrics_lib.Metric("step_kv_hip", "N m s/rad", "PV damping of the hips during the last agent step"),
-    metrics_lib.Metric("step_kp_knee", "N m/rad", "PV stiffness of the knees during the last agent step"),
-    metrics_lib.Metric("step_kv_knee", "N m s/rad", "PV damping of the knees during the last agent step"),
-)
+#: The gains `GainTrot` reports, in its action's order (`controller.GAIN_NAMES`); defined in the metric schema.
+GAIN_METRICS = metrics_lib.GAIN_METRICS
 
 
 class GainTrot(Trot):
@@ -412,13 +407,8 @@ class GainTrot(Trot):
         return {m.name: float(g) for m, g in zip(GAIN_METRICS, self._commanded)}
 
 
-#: What `SlopeTrot` adds: the potential energy the climb stored, and the CoT without it.
-SLOPE_METRICS = (
-    metrics_lib.Metric("height_gain", "m", "rise of the trunk since the episode start (world z; negative "
-                       "downhill)"),
-    metrics_lib.Metric("cost_of_transport_net", "1", "(E_tot - m g height_gain) / (m g distance): the CoT "
-                       "without the potential energy gained; -1.0 when distance <= 0 (undefined)"),
-)
+#: What `SlopeTrot` adds (defined in the metric schema): the climb's potential energy, and the CoT without it.
+SLOPE_METRICS = metrics_lib.SLOPE_METRICS
 
 
 class SlopeTrot(Trot):
