@@ -186,8 +186,9 @@ class LearnerConfig:
     """Gradient steps per environment step (SB3: train_freq=1, gradient_steps=1)."""
     alpha_init: float = 1.0
     """Initial entropy coefficient (SB3 'auto' starts at 1.0)."""
-    target_entropy: float = -12.0
-    """Target entropy of the automatic entropy tuning (SB3: -dim(action))."""
+    target_entropy: Optional[float] = None
+    """Target entropy of the automatic entropy tuning; None: -dim(action), SB3's "auto" (-12 for eq. 10's action,
+    -16 for trot_energy_gains)."""
     hidden_sizes: Tuple[int, ...] = (256, 256)
     """Hidden layer sizes of actor and critics (SB3 default)."""
     activation: str = "relu"

@@ -23,6 +23,11 @@ from laelaps_dmc import agent as agent_lib
 from laelaps_dmc.config import LearnerConfig
 
 
+def _target_entropy(config: LearnerConfig):
+    """The configured target entropy, or TorchRL's "auto" (-dim(action), as SB3) when None."""
+    return "auto" if config.target_entropy is None else float(config.target_entropy)
+
+
 class SACLearner:
     """Soft Actor-Critic (Haarnoja et al. 2019) with TorchRL's SACLoss, as the paper trains it (SB3's settings).
 
@@ -51,7 +56,7 @@ class SACLearner:
     def _make_loss(self):
         c = self.config
         return agent_lib.make_loss(self.actor, self.qvalue, gamma=c.gamma, tau=c.tau, alpha_init=c.alpha_init,
-                                   target_entropy=c.target_entropy)
+                                   target_entropy=_target_entropy(c))
 
     @property
     def policy(self):
@@ -118,7 +123,7 @@ class CrossQLearner(SACLearner):
     def _make_loss(self):
         c = self.config
         loss = agent_lib.make_crossq_loss(self.actor, self.qvalue, gamma=c.gamma, alpha_init=c.alpha_init,
-                                          target_entropy=c.target_entropy)
+                                          target_entropy=_target_entropy(c))
         return loss, None
 
     def update(self, batch) -> Dict[str, torch.Tensor]:

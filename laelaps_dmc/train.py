@@ -71,6 +71,8 @@ def define_flags(fv: flags.FlagValues = flags.FLAGS) -> None:
             flags.DEFINE_string(name, "{}", doc + " A JSON object, e.g. '{\"time_limit\": 5.0}'.", flag_values=fv)
         elif name == "logdir":
             flags.DEFINE_string(name, None, doc, flag_values=fv)
+        elif name == "target_entropy":
+            flags.DEFINE_float(name, None, doc, flag_values=fv)
         elif name in ("hidden_sizes", "critic_hidden_sizes"):
             flags.DEFINE_list(name, [str(h) for h in default], doc, flag_values=fv)
         elif isinstance(default, bool):
