@@ -78,17 +78,19 @@ def per_actuator(hip_knee) -> np.ndarray:
     return np.array([pair[0] if jt == "hip" else pair[1] for jt in ACTUATOR_JOINT_TYPES])
 
 
-def pv_torque(q_des, qdot_des, q, qdot, kp, kv, torque_limit, out: Optional[np.ndarray] = None) -> np.ndarray:
+def pv_torque(q_des, qdot_des, q, qdot, kp, kv, torque_limit, out: Optional[np.ndarray] = None,
+              lower_limit=None) -> np.ndarray:
     """The PV joint law tau = Kp (q_des - q) + Kv (qdot_des - qdot), saturated at +-`torque_limit` [N m].
 
-    All arguments broadcast (per joint); `out` receives the result when given (no allocation at 500 Hz).
+    All arguments broadcast (per joint); `out` receives the result when given, and `lower_limit` (-torque_limit,
+    precomputed) spares the negation, so that a 500 Hz caller allocates nothing.
     """
     if out is None:
         out = np.empty(np.broadcast(q_des, qdot_des, q, qdot, kp, kv).shape)
     tau = np.multiply(kp, np.subtract(q_des, q), out=out)
     tau += kv * (qdot_des - qdot)
     # np.maximum / np.minimum: np.clip costs several microseconds on 8-vectors, 250 times per agent step.
-    np.maximum(tau, -torque_limit, out=tau)
+    np.maximum(tau, -torque_limit if lower_limit is None else lower_limit, out=tau)
     np.minimum(tau, torque_limit, out=tau)
     return tau
 
@@ -123,6 +125,7 @@ class TrotController:
         self.planner = planner
         self.set_gains(kp, kv)
         self.torque_limit = np.asarray(torque_limit, float)
+        self._lower_limit = -self.torque_limit
         self.pv_timestep = float(pv_timestep)
         self.ticks_per_step = int(ticks_per_step)
         self._tau = np.zeros(8)
@@ -176,4 +179,4 @@ class TrotController:
         Returns an internal buffer, overwritten by the next call: copy it to keep it.
         """
         return pv_torque(targets.q_des[tick], targets.qdot_des[tick], q, qdot, self.kp, self.kv,
-                         self.torque_limit, out=self._tau)
+                         self.torque_limit, out=self._tau, lower_limit=self._lower_limit)
