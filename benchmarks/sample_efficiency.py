@@ -1,7 +1,7 @@
 """Which learner reaches the tuned gait first? The same wall-clock for every configuration, over seeds (issue 11).
 
     MUJOCO_GL=egl python benchmarks/sample_efficiency.py --logdir $HOME/bench/se --minutes 30 --seeds 0,1 \
-        --configs paper_sac,sac_nominal,crossq_nominal,droq_nominal --parallel 2
+        --configs paper_sac,sac_prior,crossq_prior,droq_prior,sb3_sac --parallel 2
     MUJOCO_GL=egl python benchmarks/sample_efficiency.py --logdir $HOME/bench/se --report_only   # tables + plot
 
 Each (configuration, seed) is one `python -m laelaps_dmc.train` run on trot_energy with `--max_train_seconds`
@@ -26,6 +26,7 @@ import math
 import os
 import subprocess
 import sys
+import time
 from typing import Dict, List, Optional
 
 import numpy as np
@@ -34,6 +35,10 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(HERE)
 TUNED_GAIT = os.path.join(ROOT, "agents", "tuned_gait", "gait.json")
 TASK = "trot_energy"
+#: The untrained policy acts the tuned gait and explores near it (std 0.1 of the normalised action); the critics
+#: learn alone for the first 2000 updates; a lower initial entropy coefficient.
+AT_PRIOR = ["--actor_init_scale", "0.01", "--actor_init_std", "0.1", "--actor_warmup_updates", "2000",
+            "--alpha_init", "0.1"]
 #: Configurations: name -> train flags (on top of the common ones below).
 CONFIGS: Dict[str, List[str]] = {
     "paper_sac": [],
@@ -44,6 +49,12 @@ CONFIGS: Dict[str, List[str]] = {
     "crossq_tuned": ["--algo", "crossq", "--action_prior", TUNED_GAIT],
     "droq_nominal": ["--algo", "droq", "--action_prior", "nominal"],
     "droq_tuned": ["--algo", "droq", "--action_prior", TUNED_GAIT],
+    "sac_prior": ["--action_prior", "tuned", *AT_PRIOR],
+    "crossq_prior": ["--algo", "crossq", "--action_prior", "tuned", *AT_PRIOR],
+    "droq_prior": ["--algo", "droq", "--action_prior", "tuned", *AT_PRIOR],
+    # The first try (benchmarks/results: the untrained policy at the prior, but exploring with std 1 and the actor
+    # learning from the first update): its deterministic policy fell within 3 minutes.
+    "sac_prior_v1": ["--action_prior", "tuned", "--actor_init_scale", "0.01", "--alpha_init", "0.1"],
     "sb3_sac": None,  # benchmarks/sb3_sac.py
 }
 EVAL_EPISODES = 5
@@ -104,10 +115,12 @@ def run_all(args):
             print(f"start {config} seed {seed}: {' '.join(command(config, seed, args))}", flush=True)
             running.append(subprocess.Popen(command(config, seed, args), stdout=log, stderr=subprocess.STDOUT,
                                             env=env, cwd=ROOT))
-        running[0].wait()
-        done = running.pop(0)
-        if done.returncode != 0:
-            print(f"a run exited with status {done.returncode}: see the .log files in {args.logdir}", flush=True)
+        while all(p.poll() is None for p in running):  # the first run to end frees its core
+            time.sleep(2.0)
+        for done in [p for p in running if p.poll() is not None]:
+            running.remove(done)
+            if done.returncode != 0:
+                print(f"a run exited with status {done.returncode}: see the .log files in {args.logdir}", flush=True)
 
 
 def target_cot(args) -> float:

@@ -11,12 +11,17 @@ from a gait that already trots instead of from the middle of the box.
 
 from __future__ import annotations
 
+import os
 from typing import Optional
 
 import numpy as np
 
 BOX = "box"
 NOMINAL = "nominal"
+TUNED = "tuned"
+#: The gait `tuned` names: the CMA-ES result shipped in the repository (python -m laelaps_dmc.tune_gait).
+TUNED_GAIT_FILE = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "agents", "tuned_gait",
+                               "gait.json")
 
 
 def check(prior, low, high) -> np.ndarray:
@@ -50,7 +55,8 @@ def to_normalized(a, low, high, prior: Optional[np.ndarray] = None) -> np.ndarra
 
 
 def resolve(spec: str, low, high, nominal_action=None) -> Optional[np.ndarray]:
-    """The prior named by `spec`: "box" -> None, "nominal" -> the task's nominal action, else a gait JSON file."""
+    """The prior named by `spec`: "box" -> None, "nominal" -> the task's nominal action, "tuned" -> the shipped
+    tuned gait (TUNED_GAIT_FILE), else a gait JSON file."""
     if spec == BOX:
         return None
     if spec == NOMINAL:
@@ -58,8 +64,13 @@ def resolve(spec: str, low, high, nominal_action=None) -> Optional[np.ndarray]:
             raise ValueError("action_prior='nominal' needs the task's nominal action")
         return check(nominal_action, low, high)
     from laelaps_dmc.policy import load_constant_action
+    if spec == TUNED:
+        if not os.path.isfile(TUNED_GAIT_FILE):
+            raise FileNotFoundError(f"action_prior='tuned' reads {TUNED_GAIT_FILE}, which this installation lacks "
+                                    "(install from a clone of the repository, or pass the gait JSON's path)")
+        spec = TUNED_GAIT_FILE
     try:
         return check(load_constant_action(spec, low, high), low, high)
     except FileNotFoundError:
-        raise FileNotFoundError(f"action_prior={spec!r}: expected box, nominal or a gait JSON file with "
+        raise FileNotFoundError(f"action_prior={spec!r}: expected box, nominal, tuned or a gait JSON file with "
                                 "\"action\"; the file does not exist") from None

@@ -207,8 +207,19 @@ class LearnerConfig:
     """Critic updates before BatchRenorm1d's renormalisation corrections switch on (CrossQ)."""
     action_prior: str = "box"
     """Where the policy's zero output lands: box (the middle of the eq. 10 bounds), nominal (the task's nominal
-    gait) or a gait JSON file with "action" (e.g. agents/tuned_gait/gait.json); a piecewise-affine map keeps the
-    bounds."""
+    gait), tuned (the repository's agents/tuned_gait/gait.json) or a gait JSON file with "action"; a
+    piecewise-affine map keeps the bounds."""
+    actor_init_scale: float = 1.0
+    """Factor on the actor's last-layer initial weights; below 1 its biases start at 0 too, so the untrained
+    deterministic policy acts at the action prior (0.01: within ~1 % of the box of it). 1: PyTorch's default
+    initialisation (the paper's SAC)."""
+    actor_init_std: float = 0.0
+    """With actor_init_scale < 1: the untrained policy's exploration std (pre-tanh, i.e. about the std of the
+    normalised action near the prior), set through the last layer's scale biases; 0 keeps the extractor's 1.0, whose
+    tanh(N(0, 1)) actions spread over most of the box."""
+    actor_warmup_updates: int = 0
+    """Critic-only gradient steps before the actor and the entropy coefficient start learning: the critics first
+    learn the value of the (prior-centred) exploration policy, so the actor's first steps follow a fitted Q."""
 
     def __post_init__(self):
         object.__setattr__(self, "hidden_sizes", tuple(int(h) for h in self.hidden_sizes))
@@ -219,6 +230,17 @@ class LearnerConfig:
             raise ValueError(f"dropout={self.dropout!r} must lie in [0, 1)")
         if int(self.policy_delay) != self.policy_delay or self.policy_delay < 1:
             raise ValueError(f"policy_delay={self.policy_delay!r} must be an integer >= 1")
+        if not (isinstance(self.actor_init_scale, (int, float)) and math.isfinite(self.actor_init_scale)
+                and self.actor_init_scale > 0):
+            raise ValueError(f"actor_init_scale={self.actor_init_scale!r} must be a finite number > 0")
+        if not (isinstance(self.actor_init_std, (int, float)) and math.isfinite(self.actor_init_std)
+                and self.actor_init_std >= 0):
+            raise ValueError(f"actor_init_std={self.actor_init_std!r} must be a finite std >= 0 (0: the default)")
+        if self.actor_init_std and self.actor_init_scale == 1.0:
+            raise ValueError(f"actor_init_std={self.actor_init_std!r} needs actor_init_scale < 1 (the initial std is "
+                             "the last layer's scale bias, which only a shrunk last layer leaves in charge)")
+        if int(self.actor_warmup_updates) != self.actor_warmup_updates or self.actor_warmup_updates < 0:
+            raise ValueError(f"actor_warmup_updates={self.actor_warmup_updates!r} must be an integer >= 0")
         if not 0.0 <= self.adam_beta1 < 1.0:
             raise ValueError(f"adam_beta1={self.adam_beta1!r} must lie in [0, 1)")
         if not self.hidden_sizes or min(self.hidden_sizes) < 1:

@@ -28,6 +28,32 @@ def _target_entropy(config: LearnerConfig):
     return "auto" if config.target_entropy is None else float(config.target_entropy)
 
 
+def _shrink_last_layer(mlp: torch.nn.Module, scale: float, std: float = 0.0) -> None:
+    """Scales the last Linear's weights by `scale` and zeroes its loc biases: the untrained loc is ~0, i.e.
+    tanh(loc) ~ 0, which the action prior maps to the prior gait. The scale biases start where the extractor's
+    mapping gives `std` (0: at 0, the extractor's own 1.0)."""
+    last = [m for m in mlp.modules() if isinstance(m, torch.nn.Linear)][-1]
+    n = last.out_features // 2
+    with torch.no_grad():
+        last.weight.mul_(scale)
+        last.bias.zero_()
+        if std:
+            last.bias[n:] = _scale_bias(std)
+
+
+def _scale_bias(std: float) -> float:
+    """The pre-mapping value x at which the actor's scale mapping (agent_lib.SCALE_MAPPING) gives `std`."""
+    mapping = agent_lib.NormalParamExtractor(scale_mapping=agent_lib.SCALE_MAPPING, scale_lb=agent_lib.SCALE_LB)
+    lo, hi = -30.0, 30.0  # the mapping is increasing: bisection
+    for _ in range(80):
+        mid = (lo + hi) / 2
+        if mapping(torch.tensor([0.0, mid]))[1].item() < std:
+            lo = mid
+        else:
+            hi = mid
+    return (lo + hi) / 2
+
+
 class SACLearner:
     """Soft Actor-Critic (Haarnoja et al. 2019) with TorchRL's SACLoss, as the paper trains it (SB3's settings).
 
@@ -48,6 +74,8 @@ class SACLearner:
             env, config.hidden_sizes, config.activation, self.device, critic_hidden_sizes=config.critic_hidden_sizes,
             norm=self.CRITIC_NORM, dropout=config.dropout or None, batch_renorm_momentum=config.batch_renorm_momentum,
             batch_renorm_warmup=config.batch_renorm_warmup)
+        if config.actor_init_scale != 1.0:
+            _shrink_last_layer(self.actor_mlp(), config.actor_init_scale, config.actor_init_std)
         self.loss, self.target_updater = self._make_loss()
         self.loss = self.loss.to(self.device)
         self.optimizers = agent_lib.make_optimizers(self.loss, lr=config.lr, betas=(config.adam_beta1, 0.999))
@@ -64,7 +92,10 @@ class SACLearner:
 
     def update(self, batch) -> Dict[str, torch.Tensor]:
         out = self.loss(batch.to(self.device))
-        total = out["loss_actor"] + out["loss_qvalue"] + out["loss_alpha"]
+        if self.updates < self.config.actor_warmup_updates:  # critics only: the actor has no grad, Adam skips it
+            total = out["loss_qvalue"]
+        else:
+            total = out["loss_actor"] + out["loss_qvalue"] + out["loss_alpha"]
         for opt in self.optimizers.values():
             opt.zero_grad(set_to_none=True)
         total.backward()
@@ -132,7 +163,7 @@ class CrossQLearner(SACLearner):
         self._step(("critic",), loss_q)
         out = {"loss_qvalue": loss_q.detach()}
         self.updates += 1
-        if self.updates % self.config.policy_delay == 0:
+        if self.updates % self.config.policy_delay == 0 and self.updates > self.config.actor_warmup_updates:
             loss_actor, meta = self.loss.actor_loss(batch)
             loss_alpha = self.loss.alpha_loss(log_prob=meta["log_prob"], tensordict=batch)
             self._step(("actor", "alpha"), loss_actor + loss_alpha)

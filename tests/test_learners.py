@@ -167,3 +167,53 @@ def test_a_wall_clock_budget_stops_the_run_with_its_final_evaluation(tmp_path):
     seconds = [float(r[header.index("train_seconds")]) for r in evals]
     assert seconds and seconds[-1] >= 6 and seconds == sorted(seconds)
     assert "done:" in proc.stdout
+
+
+@pytest.mark.parametrize("algo", ["sac", "crossq"])
+def test_a_shrunk_actor_init_starts_the_untrained_policy_at_the_tuned_gait(algo):
+    from laelaps_dmc import learners
+    from laelaps_dmc.config import LearnerConfig
+    spec = suite.load("laelaps", "trot_energy").action_spec()
+    prior = action_prior.resolve("tuned", spec.minimum, spec.maximum)
+    gait = json.load(open(action_prior.TUNED_GAIT_FILE))["action"]
+    np.testing.assert_allclose(prior, gait)
+    env = torchrl_env.make_env("trot_energy", 0, action_prior=prior.tolist())
+    obs = torch.as_tensor(np.random.default_rng(2).normal(size=(64, torchrl_env.flat_observation_dim(env))),
+                          dtype=torch.float32)
+    torch.manual_seed(0)
+    shrunk = learners.make_learner(LearnerConfig(algo=algo, actor_init_scale=0.01), env).actor_mlp().eval()
+    torch.manual_seed(0)
+    default = learners.make_learner(LearnerConfig(algo=algo), env).actor_mlp().eval()
+    n = spec.shape[0]
+    with torch.no_grad():
+        u_shrunk, u_default = torch.tanh(shrunk(obs)[:, :n]), torch.tanh(default(obs)[:, :n])
+    assert u_shrunk.abs().max() < 0.02 < u_default.abs().max()  # the default init acts away from the prior
+    a = action_prior.to_physical(u_shrunk.numpy(), spec.minimum, spec.maximum, prior)
+    assert np.abs(a - prior).max() < 0.02 * (spec.maximum - spec.minimum).max()
+    with pytest.raises(ValueError, match="actor_init_scale"):
+        LearnerConfig(actor_init_scale=0.0)
+    narrow = learners.make_learner(LearnerConfig(algo=algo, actor_init_scale=0.01, actor_init_std=0.1), env)
+    with torch.no_grad():
+        scale = narrow.actor.module[0](obs)[1]  # (loc, scale) of the TanhNormal
+    np.testing.assert_allclose(scale.numpy(), 0.1, rtol=0.05)
+    with pytest.raises(ValueError, match="actor_init_std"):
+        LearnerConfig(actor_init_std=0.1)
+
+
+@pytest.mark.parametrize("algo", ["sac", "crossq"])
+def test_actor_warmup_updates_train_the_critics_alone_first(algo):
+    from laelaps_dmc import agent as agent_lib, learners
+    from laelaps_dmc.config import LearnerConfig
+    env = torchrl_env.make_env("trot_energy", 0)
+    learner = learners.make_learner(LearnerConfig(algo=algo, actor_warmup_updates=4, batch_size=16), env)
+    buffer = agent_lib.make_replay_buffer(64, 16)
+    buffer.extend(env.rollout(16, break_when_any_done=False).reshape(-1).select(*agent_lib.REPLAY_KEYS))
+    actor0 = [p.detach().clone() for p in learner.actor.parameters()]
+    critic0 = [p.detach().clone() for p in learner.loss.qvalue_network_params.values(True, True)]
+    for _ in range(4):
+        learner.update(buffer.sample())
+    assert all(torch.equal(a, b) for a, b in zip(actor0, learner.actor.parameters()))
+    assert not all(torch.equal(a, b) for a, b in zip(critic0, learner.loss.qvalue_network_params.values(True, True)))
+    for _ in range(3):  # CrossQ's actor steps every policy_delay (3) updates
+        learner.update(buffer.sample())
+    assert not all(torch.equal(a, b) for a, b in zip(actor0, learner.actor.parameters()))
