@@ -97,7 +97,7 @@ def read_evaluations(path: str) -> List[dict]:
             if row["kind"] != "eval":
                 continue
             out.append({k: (float(row[k]) if row.get(k) not in (None, "") else None)
-                        for k in ("step", "train_seconds", "cost_of_transport", "success", "return")})
+                        for k in ("step", "updates", "train_seconds", "cost_of_transport", "success", "return")})
     return out
 
 
@@ -123,6 +123,12 @@ def run_all(args):
                 print(f"a run exited with status {done.returncode}: see the .log files in {args.logdir}", flush=True)
 
 
+def warmup_updates(config: str) -> int:
+    """The run's --actor_warmup_updates (0 when not set)."""
+    flags_ = CONFIGS.get(config) or []
+    return int(flags_[flags_.index("--actor_warmup_updates") + 1]) if "--actor_warmup_updates" in flags_ else 0
+
+
 def target_cot(args) -> float:
     if args.target_cot is not None:
         return args.target_cot
@@ -138,24 +144,35 @@ def first_reaching(rows: List[dict], cot: float) -> Optional[dict]:
     return None
 
 
+#: A second, looser target: every episode reaches the goal at the CoT the paper reports for trot_energy (section 4).
+PAPER_COT = 1.89
+
+
 def report(args):
     cot = target_cot(args)
-    table, all_rows = [], []
+    runs, all_rows = [], []
     for config in args.configs:
         for seed in args.seeds:
             rows = read_evaluations(run_dir(args.logdir, config, seed))
             all_rows += [{"config": config, "seed": seed, **r} for r in rows]
-            hit = first_reaching(rows, cot)
-            trained = rows[-1]["train_seconds"] / 60 if rows else 0.0
-            table.append((config, seed, trained, hit))
+            runs.append((config, seed, rows))
     write_csv(os.path.join(args.logdir, "evaluations.csv"), all_rows)
     plot(os.path.join(args.logdir, "sample_efficiency.png"), all_rows, args.configs, cot)
-    print(f"target: every evaluation episode reaches the goal at CoT <= {cot:.3f} (the tuned gait)")
-    print("| config | seed | trained (min) | minutes to target | env steps to target |")
-    print("|---|---|---|---|---|")
-    for config, seed, trained, hit in table:
-        reach = ("not reached", "-") if hit is None else (f"{hit['train_seconds'] / 60:.1f}", f"{hit['step']:.0f}")
-        print(f"| {config} | {seed} | {trained:.1f} | {reach[0]} | {reach[1]} |")
+    for name, value in ((f"the tuned gait's CoT {cot:.3f}", cot), (f"the paper's CoT {PAPER_COT}", PAPER_COT)):
+        print(f"\ntarget: every evaluation episode reaches the goal at CoT <= {value:.3f} ({name})")
+        print("| config | seed | trained (min) | env steps | minutes to target | env steps to target | "
+              "last evaluation: CoT, reached the goal |")
+        print("|---|---|---|---|---|---|---|")
+        for config, seed, rows in runs:
+            hit = first_reaching(rows, value)
+            reach = ("not reached", "-") if hit is None else (f"{hit['train_seconds'] / 60:.1f}", f"{hit['step']:.0f}")
+            if hit is not None and hit.get("updates") is not None and hit["updates"] <= warmup_updates(config):
+                reach = (reach[0] + " (the prior: actor still in warm-up)", reach[1])
+            last = rows[-1] if rows else None
+            trained = f"{last['train_seconds'] / 60:.1f} | {last['step']:.0f}" if last else "0.0 | 0"
+            final = "-" if last is None or last["cost_of_transport"] is None else \
+                f"{last['cost_of_transport']:.2f}, {100 * last['success']:.0f} %"
+            print(f"| {config} | {seed} | {trained} | {reach[0]} | {reach[1]} | {final} |")
 
 
 def write_csv(path: str, rows: List[dict]):
@@ -187,6 +204,7 @@ def plot(path: str, rows: List[dict], configs, cot: float):
             ax.set_ylabel(key)
             ax.grid(alpha=0.3)
         axes[row_i, 0].axhline(cot, color="k", ls="--", lw=1, label="tuned gait")
+        axes[row_i, 0].axhline(PAPER_COT, color="tab:red", ls=":", lw=1, label="paper, trot_energy")
     axes[0, 0].legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(path, dpi=90)
@@ -215,7 +233,7 @@ def parse(argv=None):
     parser.add_argument("--minutes", type=float, default=30.0, help="training wall-clock per run [min]")
     parser.add_argument("--eval_minutes", type=float, default=3.0, help="minutes of training between evaluations")
     parser.add_argument("--seeds", default="0,1")
-    parser.add_argument("--configs", default="paper_sac,sac_nominal,crossq_nominal,droq_nominal")
+    parser.add_argument("--configs", default="paper_sac,sac_prior,crossq_prior,droq_prior,sb3_sac")
     parser.add_argument("--parallel", type=int, default=2, help="runs at a time (one core each)")
     parser.add_argument("--target_cot", type=float, default=None, help="default: the tuned gait's CoT")
     parser.add_argument("--report_only", action="store_true")

@@ -86,6 +86,30 @@ def test_two_trial_sweep_trains_evaluates_and_writes_results(swept):
     assert saved["seeds"] == ["0", "1"] and saved["total_steps"] == 30
 
 
+def test_campaign_report_ships_the_median_seed_and_writes_the_tables(swept, tmp_path):
+    sys.path.insert(0, os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "benchmarks"))
+    import campaign_report
+    logdir, _ = swept
+    out, agents = tmp_path / "results", tmp_path / "agents"
+    args = campaign_report.parse(["--variants", logdir, "--w_en", logdir, "--ship", "--agents_dir", str(agents),
+                                  "--results_csv", str(tmp_path / "results.csv"), "--output", str(out),
+                                  "--episodes", "1"])
+    assert campaign_report.report(args) == 0
+    rows = list(csv.DictReader(open(tmp_path / "results.csv")))
+    assert {r["campaign"] for r in rows} == {"variants", "w_en"} and len(rows) == 4
+    by_seed = {r["seed"]: r for r in rows if r["campaign"] == "variants"}
+    cots = sorted((float(r["cost_of_transport"] or "inf"), int(r["seed"])) for r in by_seed.values())
+    shipped = json.load(open(agents / "trot_energy" / "config.json"))
+    assert shipped["seed"] == cots[0][1]  # the lower middle of two seeds
+    for name in ("policy.pt", "evaluation.json", "report.md", "evaluation.png", "learning_curve.png", "README.md"):
+        assert (agents / "trot_energy" / name).is_file(), name
+    _strict_json(agents / "trot_energy" / "evaluation.json")
+    tables = (out / "tables.md").read_text()
+    assert "Fig. 8b" in tables and "w_en front" in tables and "nan" not in tables.lower()
+    for name in ("fig8b_cot.png", "w_en_front.png", "trot_vs_trot_energy.png"):
+        assert (out / name).stat().st_size > 10_000, name
+
+
 def test_resume_of_a_finished_sweep_trains_nothing(swept):
     logdir, _ = swept
     files = [os.path.join(_trial(logdir, n), f) for n in NAMES for f in ("checkpoint.pt", "policy.pt", "metrics.csv")]

@@ -1,0 +1,366 @@
+"""The campaign's results: agents/results.csv, the shipped agent of every reward variant, and the figures and tables
+of docs/results.md (issue 12), from the directories of `python -m laelaps_dmc.sweep` runs.
+
+    python benchmarks/campaign_report.py --variants $HOME/campaign/variants --paper $HOME/campaign/paper \
+        --w_en $HOME/campaign/w_en --ship
+
+* `--variants DIR`: the sweep of the four reward variants over seeds (campaign part a). Its rows give Fig. 8b (the
+  CoT per variant: the mean over seeds with a 95 % bootstrap interval over the seeds' means), and with `--ship` the
+  median seed of each variant (by final-evaluation CoT) is copied to `agents/<task>/`: policy.pt, config.json,
+  metrics.csv, learning_curve.png, the trial's 10-episode evaluation (evaluation.json, report.md, evaluation.png)
+  and a README naming its provenance.
+* `--paper DIR`: the paper's SAC on trot and trot_energy (part b); its rows go into the tables beside the variants.
+* `--w_en DIR`: trot_energy over w_en values and seeds (part c): the CoT-speed front (CoT, speed and success
+  against w_en; the variants sweep's trot_energy rows join it when they share its algorithm and preset).
+* Every row of every sweep goes into `agents/results.csv`: the sweep's columns plus `campaign` (variants, paper or
+  w_en), `eval_return_trend_last20` and `converged` (below). `--output DIR` (docs/results) gets fig8b_cot.png, w_en_front.png, trot_vs_trot_energy.png (paper Figs.
+  5-7 from a fresh evaluation of the shipped trot and trot_energy agents and the tuned gait on trot_energy) and
+  tables.md, which docs/results.md quotes. The runs table says for each run whether its evaluation return was
+  flat over the last 20 % of its steps (`convergence`).
+
+Undefined values (a CoT when no episode moved forward) stay blank in the CSV and `n/a` in the tables, never NaN.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import os
+import shutil
+import sys
+from typing import Dict, List, Optional, Sequence
+
+import numpy as np
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+ROOT = os.path.dirname(HERE)
+sys.path.insert(0, ROOT)
+
+from laelaps_dmc import evaluate, plot_training, statistics, sweep  # noqa: E402
+
+#: The paper's reward variants (section 4, Fig. 8b) in the order of the figure.
+VARIANTS = ("trot", "trot_energy", "trot_mech_energy", "trot_joint_accel")
+#: The CoT the paper reports in section 4 (only these two are given as numbers; Fig. 8b draws the other two).
+PAPER_COT = {"trot": 3.01, "trot_energy": 1.89}
+TUNED_GAIT = os.path.join(ROOT, "agents", "tuned_gait", "gait.json")
+CAMPAIGN_COLUMN = "campaign"
+
+
+def read_rows(logdir: str, campaign: str) -> List[Dict]:
+    """The evaluated trials of one sweep directory (sweep.collect_rows), each with its campaign label and path."""
+    if not os.path.isdir(os.path.join(logdir, sweep.TRIALS_DIR)):
+        raise FileNotFoundError(f"{logdir} is not a sweep directory (no {sweep.TRIALS_DIR}/ in it)")
+    rows = sweep.collect_rows(logdir)
+    for row in rows:
+        row[CAMPAIGN_COLUMN] = campaign
+        row["trial_dir"] = os.path.join(logdir, sweep.TRIALS_DIR, row["trial"])
+        row["convergence"] = convergence(row["trial_dir"])
+    return rows
+
+
+def write_results_csv(path: str, rows: Sequence[Dict]) -> None:
+    columns = (CAMPAIGN_COLUMN,) + sweep.RESULT_COLUMNS + ("eval_return_trend_last20", "converged")
+    tmp = path + ".tmp"
+    with open(tmp, "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=columns)
+        writer.writeheader()
+        for row in rows:
+            c = row.get("convergence") or {}
+            cells = {**row, "eval_return_trend_last20": c.get("change"), "converged": c.get("converged")}
+            writer.writerow({k: sweep._cell(cells.get(k)) for k in columns})
+    os.replace(tmp, path)
+
+
+#: The run counts as converged when the linear trend of its evaluation return over the last CONVERGED_WINDOW of its
+#: steps changes the return by less than CONVERGED_TOLERANCE of the window's mean return (issue 12: "the
+#: evaluation reward flat over the last 20 % of the run").
+CONVERGED_WINDOW, CONVERGED_TOLERANCE = 0.2, 0.1
+
+
+def convergence(trial_dir: str) -> Dict:
+    """{"evaluations": n in the window, "change": the trend's change over the window / its mean return (None with
+    fewer than 3 evaluations), "converged": bool or None} from the run's eval rows in metrics.csv."""
+    evals = plot_training.read_metrics(trial_dir).get("eval", [])
+    evals = [e for e in evals if np.isfinite(e.get("return", np.nan))]
+    if not evals:
+        return {"evaluations": 0, "change": None, "converged": None}
+    last = max(e["step"] for e in evals)
+    window = [e for e in evals if e["step"] >= (1.0 - CONVERGED_WINDOW) * last]
+    if len(window) < 3:
+        return {"evaluations": len(window), "change": None, "converged": None}
+    x = np.array([e["step"] for e in window])
+    y = np.array([e["return"] for e in window])
+    slope = np.polyfit(x, y, 1)[0]
+    change = float(slope * (x.max() - x.min()) / max(abs(y.mean()), 1e-9))
+    return {"evaluations": len(window), "change": change, "converged": abs(change) < CONVERGED_TOLERANCE}
+
+
+def _converged_cell(row: Dict) -> str:
+    c = row.get("convergence") or {}
+    if c.get("change") is None:
+        return f"n/a ({c.get('evaluations', 0)} evals)"
+    return f"{'yes' if c['converged'] else 'no'} ({100 * c['change']:+.0f} %, {c['evaluations']} evals)"
+
+
+def over_seeds(rows: Sequence[Dict], key: str) -> Dict:
+    """Mean over the runs (seeds) of a final-evaluation metric, with the bootstrap interval of that mean."""
+    return statistics.mean_interval([r[key] for r in rows])
+
+
+def median_seed(rows: Sequence[Dict]) -> Dict:
+    """The run whose final CoT is the median of the seeds' (the lower middle for an even count; an undefined CoT
+    counts as the worst)."""
+    ranked = sorted(rows, key=lambda r: (r["cost_of_transport"] is None, r["cost_of_transport"] or 0.0, r["seed"]))
+    return ranked[(len(ranked) - 1) // 2]
+
+
+def group_label(row: Dict) -> str:
+    return f"{row['algo']}" + (f" (preset {row['preset']})" if row.get("preset") else "")
+
+
+# ----------------------------------------------------------------------------------------------------- shipping
+
+def ship(row: Dict, agents_dir: str) -> str:
+    """Copies one trial to agents/<task>/ with its evaluation, curve and README; returns the directory."""
+    src, out = row["trial_dir"], os.path.join(agents_dir, row["task"])
+    os.makedirs(out, exist_ok=True)
+    for name in ("policy.pt", "config.json", "metrics.csv"):
+        shutil.copy2(os.path.join(src, name), os.path.join(out, name))
+    plot_training.plot(out, os.path.join(out, "learning_curve.png"), title=f"{row['task']}, {row['trial']}")
+    with open(os.path.join(src, sweep.EVALUATION_FILE)) as f:
+        data = json.load(f)
+    report = data["evaluation"]
+    report["label"] = row["task"]
+    with open(os.path.join(out, "evaluation.json"), "w") as f:
+        f.write(evaluate.report_json([report]))
+    evaluate.plot([report], os.path.join(out, "evaluation.png"))
+    seeds = report["seeds"]
+    command = (f"python -m laelaps_dmc.evaluate --task {row['task']} --policy agents/{row['task']}/policy.pt "
+               f"--episodes {len(seeds)} --seed {seeds[0]} --output_dir agents/{row['task']}")
+    with open(os.path.join(out, "report.md"), "w") as f:
+        f.write(evaluate.report_markdown([report], row["task"], command))
+    with open(os.path.join(out, "README.md"), "w") as f:
+        f.write(_agent_readme(row, data, command))
+    return out
+
+
+def _agent_readme(row: Dict, data: Dict, command: str) -> str:
+    cot = statistics.format_interval({"mean": row["cost_of_transport"], "low": row["cost_of_transport_low"],
+                                      "high": row["cost_of_transport_high"]})
+    return (f"# {row['task']}: {group_label(row)}, seed {row['seed']}, {row['steps']} agent steps\n\n"
+            f"The median seed (by final CoT) of the campaign's `{row['task']}` runs (agents/results.csv, campaign "
+            f"`{row[CAMPAIGN_COLUMN]}`); trial `{row['trial']}`, trained for {row['train_seconds'] / 60:.0f} min "
+            f"of wall-clock on the 2-core development machine.\n\n"
+            f"* `policy.pt`: the deterministic actor (`laelaps_dmc.load_policy`); `config.json`: every training "
+            f"setting; `metrics.csv`: its training log, drawn in `learning_curve.png`.\n"
+            f"* `evaluation.json` / `report.md` / `evaluation.png`: the final evaluation, "
+            f"{row['eval_episodes']} deterministic episodes, seeds {row['eval_seeds']}: CoT {cot}, reached the "
+            f"goal in {100 * row['success']:.0f} % of them, max |yaw| {row['max_abs_yaw']:.3f} rad. Reproduce "
+            f"with `{command}`.\n"
+            f"* Retrain with `python -m laelaps_dmc.train --task {row['task']} --seed {row['seed']} --algo "
+            f"{row['algo']}" + (f" --preset {row['preset']}" if row.get("preset") else "")
+            + f" --total_steps {row['total_steps']}` (the sweep ran the same configuration; see config.json).\n")
+
+
+# ------------------------------------------------------------------------------------------------------ figures
+
+def plot_fig8b(groups: Dict[str, List[Dict]], path: str, references: Dict[str, float]) -> None:
+    """CoT per variant: seeds as dots, their mean with its interval, the paper's numbers and constant gaits."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, ax = plt.subplots(figsize=(8, 4.5))
+    for i, (task, rows) in enumerate(groups.items()):
+        stats = over_seeds(rows, "cost_of_transport")
+        cots = [r["cost_of_transport"] for r in rows if r["cost_of_transport"] is not None]
+        ax.plot([i] * len(cots), cots, "o", color="tab:blue", alpha=0.5, ms=5)
+        if stats["mean"] is not None:
+            ax.errorbar([i + 0.15], [stats["mean"]], yerr=[[stats["mean"] - stats["low"]],
+                                                           [stats["high"] - stats["mean"]]],
+                        fmt="s", color="tab:blue", capsize=4, label="ours: mean over seeds, 95 % interval"
+                        if i == 0 else None)
+        if task in PAPER_COT:
+            ax.plot([i + 0.3], [PAPER_COT[task]], "*", color="tab:red", ms=12,
+                    label="paper (section 4)" if task == "trot" else None)
+    for name, value in references.items():
+        ax.axhline(value, ls="--", lw=1, color="gray" if "nominal" in name else "k", label=name)
+    ax.set_xticks(range(len(groups)), list(groups))
+    ax.set_ylabel("Cost of Transport (final evaluation)")
+    ax.set_title("Fig. 8b: CoT per reward variant")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def w_en_groups(rows: Sequence[Dict]) -> Dict[float, List[Dict]]:
+    out: Dict[float, List[Dict]] = {}
+    for row in rows:
+        out.setdefault(float(row["w_en"]), []).append(row)
+    return dict(sorted(out.items()))
+
+
+def plot_w_en_front(groups: Dict[float, List[Dict]], path: str, tuned: Optional[Dict] = None) -> None:
+    """CoT, speed and success against w_en (symlog axis so that w_en = 0 shows), mean over seeds with intervals."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, axes = plt.subplots(1, 3, figsize=(14, 4))
+    w = np.array(list(groups))
+    positive = w[w > 0]
+    for ax, key, label in zip(axes, ("cost_of_transport", "speed", "success"),
+                              ("CoT", "speed [m/s]", "reached the goal")):
+        stats = [over_seeds(rows, key) for rows in groups.values()]
+        ok = [s["mean"] is not None for s in stats]
+        m = np.array([s["mean"] for s, k in zip(stats, ok) if k])
+        lo = np.array([s["low"] for s, k in zip(stats, ok) if k])
+        hi = np.array([s["high"] for s, k in zip(stats, ok) if k])
+        ax.errorbar(w[ok], m, yerr=[m - lo, hi - m], fmt="o-", capsize=4)
+        for x, rows in groups.items():
+            ys = [r[key] for r in rows if r[key] is not None]
+            ax.plot([x] * len(ys), ys, ".", color="gray", alpha=0.6)
+        if tuned is not None and key in tuned:
+            ax.axhline(tuned[key], ls="--", color="k", lw=1, label="tuned constant gait")
+            ax.legend(fontsize=8)
+        ax.set_xscale("symlog", linthresh=float(positive.min()) if positive.size else 1e-4)
+        ax.set_xlabel("w_en [m/J]")
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3)
+    axes[0].set_title("the energy weight's CoT-speed front (trot_energy)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+# ------------------------------------------------------------------------------------------------------- tables
+
+def _interval(stats: Dict, digits: int = 2, percent: bool = False) -> str:
+    return statistics.format_interval(stats, digits, percent)
+
+
+def variants_table(groups: Dict[str, List[Dict]]) -> str:
+    lines = ["| reward variant | runs (seeds) | algorithm | steps | CoT | reached the goal | speed (m/s) | "
+             "max abs yaw (rad) | paper CoT |", "|" + "---|" * 9]
+    for task, rows in groups.items():
+        seeds = ",".join(str(r["seed"]) for r in rows)
+        steps = sorted({int(r["steps"]) for r in rows})
+        lines.append(
+            f"| {task} | {len(rows)} ({seeds}) | {group_label(rows[0])} | {'/'.join(map(str, steps))} | "
+            f"{_interval(over_seeds(rows, 'cost_of_transport'))} | {_interval(over_seeds(rows, 'success'), 0, True)} "
+            f"| {_interval(over_seeds(rows, 'speed'), 3)} | {_interval(over_seeds(rows, 'max_abs_yaw'), 3)} | "
+            f"{PAPER_COT.get(task, '-')} |")
+    return "\n".join(lines)
+
+
+def runs_table(rows: Sequence[Dict]) -> str:
+    lines = ["| campaign | task | algorithm | seed | w_en | steps | minutes | CoT [95 % interval] | "
+             "reached the goal | speed (m/s) | max abs yaw (rad) | eval return flat over the last 20 % |",
+             "|" + "---|" * 12]
+    for r in rows:
+        cot = _interval({"mean": r["cost_of_transport"], "low": r["cost_of_transport_low"],
+                         "high": r["cost_of_transport_high"]})
+        w_en = "-" if r["w_en"] is None else format(r["w_en"], "g")
+        lines.append(f"| {r[CAMPAIGN_COLUMN]} | {r['task']} | {group_label(r)} | {r['seed']} | {w_en} | "
+                     f"{r['steps']} | {r['train_seconds'] / 60:.0f} | {cot} | {100 * r['success']:.0f} % | "
+                     f"{r['speed']:.3f} | {r['max_abs_yaw']:.3f} | {_converged_cell(r)} |")
+    return "\n".join(lines)
+
+
+def w_en_table(groups: Dict[float, List[Dict]]) -> str:
+    lines = ["| w_en (m/J) | runs | CoT | speed (m/s) | reached the goal | max abs yaw (rad) |", "|" + "---|" * 6]
+    for w, rows in groups.items():
+        lines.append(f"| {w:g} | {len(rows)} | {_interval(over_seeds(rows, 'cost_of_transport'))} | "
+                     f"{_interval(over_seeds(rows, 'speed'), 3)} | {_interval(over_seeds(rows, 'success'), 0, True)} "
+                     f"| {_interval(over_seeds(rows, 'max_abs_yaw'), 3)} |")
+    return "\n".join(lines)
+
+
+# --------------------------------------------------------------------------------------------------------- main
+
+def tuned_gait_reference() -> Dict:
+    """The tuned gait's evaluation (its gait.json, written by tune_gait): CoT and speed over its episodes."""
+    with open(TUNED_GAIT) as f:
+        data = json.load(f)
+    episodes = data.get("episodes", [])
+    return {"cost_of_transport": float(data["cost_of_transport"]),
+            "speed": float(np.mean([e["speed"] for e in episodes])) if episodes else None,
+            "success": float(np.mean([e["success"] for e in episodes])) if episodes else None}
+
+
+def report(args) -> int:
+    parts = [(label, d) for label, d in (("variants", args.variants), ("paper", args.paper), ("w_en", args.w_en))
+             if d]
+    if not parts:
+        raise SystemExit("give at least one of --variants, --paper, --w_en (sweep directories)")
+    rows_by_part = {label: read_rows(d, label) for label, d in parts}
+    all_rows = [r for label, _ in parts for r in rows_by_part[label]]
+    os.makedirs(args.output, exist_ok=True)
+    write_results_csv(args.results_csv, all_rows)
+    tuned = tuned_gait_reference()
+    sections = [f"# Campaign tables (written by `python benchmarks/campaign_report.py`)\n\n"
+                f"All runs: `{os.path.relpath(args.results_csv, ROOT)}` ({len(all_rows)} rows).\n"]
+    if "variants" in rows_by_part:
+        groups = {t: [r for r in rows_by_part["variants"] if r["task"] == t] for t in VARIANTS}
+        groups = {t: rows for t, rows in groups.items() if rows}
+        plot_fig8b(groups, os.path.join(args.output, "fig8b_cot.png"),
+                   {f"tuned constant gait ({tuned['cost_of_transport']:.2f})": tuned["cost_of_transport"]})
+        sections.append("## Fig. 8b: the reward variants\n\n" + variants_table(groups) +
+                        "\n\n![Fig. 8b](fig8b_cot.png)\n")
+        if args.ship:
+            shipped = {t: ship(median_seed(rows), args.agents_dir) for t, rows in groups.items()}
+            sections.append("Shipped (median seed by CoT): " + ", ".join(
+                f"`{os.path.relpath(p, ROOT)}` (seed {median_seed(groups[t])['seed']})" for t, p in shipped.items())
+                + "\n")
+            compare = [t for t in ("trot", "trot_energy") if t in shipped]
+            if compare:
+                results = [evaluate.evaluate("trot_energy", os.path.join(shipped[t], "policy.pt"), args.episodes,
+                                             args.seed, num_workers=args.num_workers, label=t) for t in compare]
+                results.append(evaluate.evaluate("trot_energy", f"constant:{TUNED_GAIT}", args.episodes, args.seed,
+                                                 num_workers=args.num_workers, label="tuned gait"))
+                evaluate.plot(results, os.path.join(args.output, "trot_vs_trot_energy.png"))
+                with open(os.path.join(args.output, "trot_vs_trot_energy.json"), "w") as f:
+                    f.write(evaluate.report_json(results))
+                sections.append(f"## Figs. 5-7: trot against trot_energy (and the tuned gait), {args.episodes} "
+                                f"episodes on trot_energy, seeds {args.seed}-{args.seed + args.episodes - 1}\n\n"
+                                + evaluate.markdown_table(results) + "\n\n![Figs. 5-7](trot_vs_trot_energy.png)\n")
+    if "paper" in rows_by_part:
+        sections.append("## The paper's SAC\n\n" + runs_table(rows_by_part["paper"]) + "\n")
+    if "w_en" in rows_by_part:
+        front = [r for r in rows_by_part["w_en"] if r["task"] == "trot_energy" and r["w_en"] is not None]
+        algos = {(r["algo"], r["preset"]) for r in front}
+        front += [r for r in rows_by_part.get("variants", []) if r["task"] == "trot_energy"
+                  and (r["algo"], r["preset"]) in algos and r["w_en"] is not None
+                  and (r["w_en"], r["seed"]) not in {(f["w_en"], f["seed"]) for f in front}]
+        groups_w = w_en_groups(front)
+        plot_w_en_front(groups_w, os.path.join(args.output, "w_en_front.png"), tuned)
+        sections.append("## The w_en front (trot_energy)\n\n" + w_en_table(groups_w) +
+                        "\n\n![w_en front](w_en_front.png)\n")
+    sections.append("## Every run\n\n" + runs_table(all_rows) + "\n")
+    with open(os.path.join(args.output, "tables.md"), "w") as f:
+        f.write("\n".join(sections))
+    print(f"wrote {args.results_csv} ({len(all_rows)} runs) and {args.output}/tables.md")
+    return 0
+
+
+def parse(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--variants", help="sweep directory of the four reward variants over seeds (part a)")
+    parser.add_argument("--paper", help="sweep directory of the paper's SAC on trot and trot_energy (part b)")
+    parser.add_argument("--w_en", help="sweep directory of trot_energy over w_en (part c)")
+    parser.add_argument("--ship", action="store_true", help="copy each variant's median seed to agents/<task>/")
+    parser.add_argument("--agents_dir", default=os.path.join(ROOT, "agents"))
+    parser.add_argument("--results_csv", default=os.path.join(ROOT, "agents", "results.csv"))
+    parser.add_argument("--output", default=os.path.join(ROOT, "docs", "results"))
+    parser.add_argument("--episodes", type=int, default=10, help="episodes of the Figs. 5-7 evaluation")
+    parser.add_argument("--seed", type=int, default=100, help="first seed of the Figs. 5-7 evaluation")
+    parser.add_argument("--num_workers", type=int, default=1)
+    args = parser.parse_args(argv)
+    if args.episodes < 1:
+        parser.error(f"--episodes={args.episodes} must be >= 1")
+    return args
+
+
+if __name__ == "__main__":
+    sys.exit(report(parse()))
