@@ -1,12 +1,15 @@
 """Which learner reaches the tuned gait first? The same wall-clock for every configuration, over seeds (issue 11).
 
     MUJOCO_GL=egl python benchmarks/sample_efficiency.py --logdir $HOME/bench/se --minutes 30 --seeds 0,1 \
-        --configs paper_sac,sac_prior,crossq_prior,droq_prior,sb3_sac --parallel 2
+        --configs paper_sac,sac_prior,crossq_prior,droq_prior --parallel 2
+    MUJOCO_GL=egl python benchmarks/sample_efficiency.py --logdir $HOME/bench/se --minutes 30 --seeds 0,1 \
+        --configs paper_sac_2w,sb3_sac --parallel 1          # the stacks compared, each alone on the machine
     MUJOCO_GL=egl python benchmarks/sample_efficiency.py --logdir $HOME/bench/se --report_only   # tables + plot
 
 Each (configuration, seed) is one `python -m laelaps_dmc.train` run on trot_energy with `--max_train_seconds`
 (the same training wall-clock for all, evaluations excluded) and an evaluation on 5 fixed seeded episodes every
-`--eval_minutes`. Runs go `--parallel` at a time with one torch thread each (one core per run); a killed benchmark
+`--eval_minutes`. Runs go `--parallel` at a time with one torch thread each (one core per run; `sb3_sac` and
+`paper_sac_2w` have 2 environment processes each and run alone, `--parallel 1`); a killed benchmark
 continues every unfinished run from its checkpoint when started again with the same arguments (`--resume` is
 implied), and finished runs are not run again. `sb3_sac` runs the paper's own stack (Stable Baselines 3 SAC through
 the gymnasium ids, 2 environment processes, gradient_steps=2) for the same wall-clock: benchmarks/sb3_sac.py.
@@ -55,6 +58,9 @@ CONFIGS: Dict[str, List[str]] = {
     # The first try (benchmarks/results: the untrained policy at the prior, but exploring with std 1 and the actor
     # learning from the first update): its deterministic policy fell within 3 minutes.
     "sac_prior_v1": ["--action_prior", "tuned", "--actor_init_scale", "0.01", "--alpha_init", "0.1"],
+    # The paper's SAC with 2 environment processes: the like-for-like partner of sb3_sac (2 SubprocVecEnv workers).
+    # Both use the whole machine, so they run alone: --configs paper_sac_2w,sb3_sac --parallel 1.
+    "paper_sac_2w": ["--num_workers", "2"],
     "sb3_sac": None,  # benchmarks/sb3_sac.py
 }
 EVAL_EPISODES = 5
@@ -173,6 +179,30 @@ def report(args):
             final = "-" if last is None or last["cost_of_transport"] is None else \
                 f"{last['cost_of_transport']:.2f}, {100 * last['success']:.0f} %"
             print(f"| {config} | {seed} | {trained} | {reach[0]} | {reach[1]} | {final} |")
+    print("\nthe learner's share of the loop (since the run's last resume: collection = physics, policy and the "
+          "replay buffer; learner = gradient steps)")
+    print("| config | seed | collection (s) | learner (s) | learner share |")
+    print("|---|---|---|---|---|")
+    for config, seed, _ in runs:
+        share = learner_share(run_dir(args.logdir, config, seed))
+        if share is not None:
+            print(f"| {config} | {seed} | {share['time_collect']:.0f} | {share['time_learn']:.0f} | "
+                  f"{100 * share['learner_share']:.0f} % |")
+
+
+def learner_share(path: str) -> Optional[dict]:
+    """The last `update` row's time split of a run: collection and learner seconds [s] and the learner's share."""
+    csv_path = os.path.join(path, "metrics.csv")
+    if not os.path.isfile(csv_path):
+        return None
+    last = None
+    with open(csv_path, newline="") as f:
+        for row in csv.DictReader(f):
+            if row["kind"] == "update" and row.get("learner_share") not in (None, ""):
+                last = row
+    if last is None:
+        return None
+    return {k: float(last[k]) for k in ("time_collect", "time_learn", "learner_share")}
 
 
 def write_csv(path: str, rows: List[dict]):
