@@ -2,6 +2,7 @@
 
     MUJOCO_GL=egl python benchmarks/train_throughput.py                 # --num_workers 1 and 2, 400 steps each
     MUJOCO_GL=egl python benchmarks/train_throughput.py --steps 1000 --workers 1
+    MUJOCO_GL=egl python benchmarks/train_throughput.py --workers 2 --collection sync async --skip_pure
 
 For each worker count it measures
   * pure:  the collector alone (uniformly random actions, no learner), env steps/s;
@@ -26,6 +27,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 import torch  # noqa: E402
 
 from laelaps_dmc import agent, train  # noqa: E402
+from laelaps_dmc.config import LearnerConfig, RunConfig  # noqa: E402
 
 
 def pure_rate(task, workers, steps, frames_per_batch, task_kwargs):
@@ -47,15 +49,14 @@ def pure_rate(task, workers, steps, frames_per_batch, task_kwargs):
     return rate
 
 
-def loop_rate(task, workers, steps, frames_per_batch, task_kwargs, learning_starts, threads):
+def loop_rate(task, workers, steps, frames_per_batch, task_kwargs, learning_starts, threads, async_collection=False):
     with tempfile.TemporaryDirectory() as tmp:
-        cfg = {"task": task, "seed": 0, "buffer_size": 100_000, "batch_size": 256, "lr": 3e-4, "gamma": 0.99,
-               "tau": 0.005, "learning_starts": learning_starts, "utd_ratio": 1.0, "alpha_init": 1.0,
-               "target_entropy": -12.0, "hidden_sizes": [256, 256], "activation": "relu", "task_kwargs": task_kwargs,
-               "environment_kwargs": {}, "total_steps": learning_starts + frames_per_batch + steps,
-               "num_workers": workers, "eval_every": 0, "eval_episodes": 1, "checkpoint_every": 10**9,
-               "device": "cpu", "torch_threads": threads, "frames_per_batch": frames_per_batch, "progress": False,
-               "logdir": os.path.join(tmp, "run"), "resume": False, "explicit": []}
+        # The paper's SAC (the dataclass defaults) with this benchmark's collection settings.
+        cfg = RunConfig(task=task, seed=0, total_steps=learning_starts + frames_per_batch + steps, num_workers=workers,
+                        frames_per_batch=frames_per_batch, async_collection=async_collection, eval_every=0,
+                        eval_episodes=1, checkpoint_every=10**9, torch_threads=threads, progress=False,
+                        logdir=os.path.join(tmp, "run"), task_kwargs=task_kwargs,
+                        learner=LearnerConfig(learning_starts=learning_starts))
         train.train(cfg)
         with open(os.path.join(tmp, "run", "metrics.csv"), newline="") as f:
             rows = [r for r in csv.DictReader(f) if r["kind"] == "update"]
@@ -74,23 +75,31 @@ def main():
     parser.add_argument("--frames_per_batch", type=int, default=10)
     parser.add_argument("--learning_starts", type=int, default=100)
     parser.add_argument("--torch_threads", type=int, default=0)
+    parser.add_argument("--collection", nargs="+", default=["sync"], choices=["sync", "async"],
+                        help="sync: collect, then update (MultiSyncCollector); async: --async_collection "
+                             "(MultiAsyncCollector, workers collect while the learner updates; needs workers >= 2)")
+    parser.add_argument("--skip_pure", action="store_true", help="measure the training loop only")
     args = parser.parse_args()
     task_kwargs = {}
     print(f"task {args.task}, {args.steps} steps per configuration, frames_per_batch {args.frames_per_batch}, "
           f"torch threads {args.torch_threads or torch.get_num_threads()}, {os.cpu_count()} CPUs")
     results = []
     for workers in args.workers:
-        pure = pure_rate(args.task, workers, args.steps, args.frames_per_batch, task_kwargs)
-        loop, updates, share = loop_rate(args.task, workers, args.steps, args.frames_per_batch, task_kwargs,
-                                  args.learning_starts, args.torch_threads)
-        results.append((workers, pure, loop, updates))
-        print(f"num_workers={workers}: pure env {pure:6.2f} steps/s, training loop {loop:6.2f} steps/s "
-              f"({updates} updates), loop/pure {loop / pure:.3f} (1 - ratio {1 - loop / pure:.1%}); time in "
-              f"gradient steps {share:.1%} of the loop", flush=True)
-    if len(results) > 1:
-        base_pure, base_loop = results[0][1], results[0][2]
-        for workers, pure, loop, _ in results[1:]:
-            print(f"num_workers={workers} vs {results[0][0]}: pure x{pure / base_pure:.2f}, loop x{loop / base_loop:.2f}")
+        pure = None if args.skip_pure else pure_rate(args.task, workers, args.steps, args.frames_per_batch, task_kwargs)
+        for mode in args.collection:
+            if mode == "async" and workers < 2:
+                continue
+            loop, updates, share = loop_rate(args.task, workers, args.steps, args.frames_per_batch, task_kwargs,
+                                             args.learning_starts, args.torch_threads, mode == "async")
+            results.append((workers, mode, pure, loop, updates))
+            versus = "" if pure is None else (f", pure env {pure:6.2f} steps/s, loop/pure {loop / pure:.3f} "
+                                              f"(1 - ratio {1 - loop / pure:.1%})")
+            print(f"num_workers={workers} {mode}: training loop {loop:6.2f} steps/s ({updates} updates){versus}; "
+                  f"time in gradient steps {share:.1%} of the loop", flush=True)
+    base = results[0]
+    for workers, mode, pure, loop, _ in results[1:]:
+        print(f"num_workers={workers} {mode} vs num_workers={base[0]} {base[1]}: loop x{loop / base[3]:.2f}"
+              + ("" if pure is None or base[2] is None else f", pure x{pure / base[2]:.2f}"))
 
 
 if __name__ == "__main__":

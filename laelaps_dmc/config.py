@@ -359,10 +359,14 @@ class RunConfig:
 
 
 #: Named configurations: defaults for the fields a command line does not give (the explicit flags still win).
-#: "paper": SAC with the paper's settings (the dataclass defaults). The learner issue's benchmark
-#: (benchmarks/sample_efficiency.py) measures the candidates for a "sample_efficient" preset.
+#: "paper": SAC with the paper's settings (the dataclass defaults).
+#: "sample_efficient": the winner of benchmarks/sample_efficiency.py (its `sac_prior`; BUILD_NOTES.md, "Sample
+#: efficiency"): the paper's SAC whose untrained policy acts the tuned gait (agents/tuned_gait) and explores near it,
+#: with 2000 critic-only updates first and a lower initial entropy coefficient.
 PRESETS: Dict[str, Dict[str, Any]] = {
     "paper": {},
+    "sample_efficient": {"algo": "sac", "action_prior": "tuned", "actor_init_scale": 0.01, "actor_init_std": 0.1,
+                         "actor_warmup_updates": 2000, "alpha_init": 0.1},
 }
 
 LEARNER_FIELDS = tuple(f.name for f in dataclasses.fields(LearnerConfig))

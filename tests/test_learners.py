@@ -217,3 +217,22 @@ def test_actor_warmup_updates_train_the_critics_alone_first(algo):
     for _ in range(3):  # CrossQ's actor steps every policy_delay (3) updates
         learner.update(buffer.sample())
     assert not all(torch.equal(a, b) for a, b in zip(actor0, learner.actor.parameters()))
+
+
+def test_the_sample_efficient_preset_is_the_benchmarked_configuration():
+    sys.path.insert(0, os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "benchmarks"))
+    import sample_efficiency
+    from absl import flags
+    from laelaps_dmc import train
+
+    def config(*argv):
+        fv = flags.FlagValues()
+        train.define_flags(fv)
+        fv(["train", *argv])
+        return train.config_from_flags(fv)[0]
+
+    preset = config("--preset", "sample_efficient")
+    assert preset.learner == config(*sample_efficiency.CONFIGS["sac_prior"]).learner
+    assert preset.learner.action_prior == "tuned" and preset.learner.actor_warmup_updates > 0
+    assert config("--preset", "sample_efficient", "--alpha_init", "0.5").learner.alpha_init == 0.5  # flags win
+    assert config("--preset", "paper").learner == config().learner
