@@ -152,6 +152,8 @@ def first_reaching(rows: List[dict], cot: float) -> Optional[dict]:
 
 #: A second, looser target: every episode reaches the goal at the CoT the paper reports for trot_energy (section 4).
 PAPER_COT = 1.89
+#: Evaluations at the end of a run that its summary averages (single evaluations swing: 5 episodes of one policy).
+LAST_EVALS = 3
 
 
 def report(args):
@@ -179,6 +181,25 @@ def report(args):
             final = "-" if last is None or last["cost_of_transport"] is None else \
                 f"{last['cost_of_transport']:.2f}, {100 * last['success']:.0f} %"
             print(f"| {config} | {seed} | {trained} | {reach[0]} | {reach[1]} | {final} |")
+    print(f"\nthe last {LAST_EVALS} evaluations of each run (its final {LAST_EVALS * args.eval_minutes:g} training minutes): "
+          "mean CoT and share of the episodes that reached the goal, then the mean over the seeds")
+    print("| config | " + " | ".join(f"seed {s}" for s in args.seeds) + " | mean over seeds |")
+    print("|---|" + "---|" * (len(args.seeds) + 1))
+    for config in args.configs:
+        cells, cots, succ = [], [], []
+        for c, seed, rows in runs:
+            if c != config:
+                continue
+            tail = [r for r in rows[-LAST_EVALS:] if r["cost_of_transport"] is not None]
+            if not tail:
+                cells.append("-")
+                continue
+            cot, ok = float(np.mean([r["cost_of_transport"] for r in tail])), float(np.mean([r["success"] for r in tail]))
+            cots.append(cot)
+            succ.append(ok)
+            cells.append(f"{cot:.2f}, {100 * ok:.0f} %")
+        mean = f"{np.mean(cots):.2f}, {100 * np.mean(succ):.0f} %" if cots else "-"
+        print(f"| {config} | " + " | ".join(cells) + f" | {mean} |")
     print("\nthe learner's share of the loop (since the run's last resume: collection = physics, policy and the "
           "replay buffer; learner = gradient steps)")
     print("| config | seed | collection (s) | learner (s) | learner share |")
