@@ -1,0 +1,22 @@
+#!/usr/bin/env bash
+# Copies what the campaign has finished so far into the work tree, for committing as results arrive: each sweep's
+# results.csv and, of every evaluated trial, evaluation.json, metrics.csv, config.json and policy.pt (no
+# checkpoints or replay buffers).
+#
+#   bash benchmarks/campaign_snapshot.sh $HOME/campaign && git add benchmarks/results/campaign
+set -euo pipefail
+DIR=${1:?usage: bash benchmarks/campaign_snapshot.sh DIR}
+OUT="$(cd "$(dirname "$0")" && pwd)/results/campaign"
+for sweep in "$DIR"/*/; do
+  name=$(basename "$sweep")
+  [ -f "$sweep/results.csv" ] || continue
+  mkdir -p "$OUT/$name"
+  cp "$sweep/results.csv" "$OUT/$name/"
+  for trial in "$sweep"/trials/*/; do
+    [ -f "$trial/evaluation.json" ] || continue
+    dest="$OUT/$name/trials/$(basename "$trial")"
+    mkdir -p "$dest"
+    cp "$trial"/{evaluation.json,metrics.csv,config.json,policy.pt} "$dest/"
+  done
+done
+echo "snapshot of $DIR in $OUT"
