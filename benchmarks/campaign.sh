@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Issue 12's campaign on one machine, one trial per core, resumable: run it again with the same DIR after a kill and
-# every sweep continues from its trials' checkpoints (finished trials are not run again).
+# every sweep continues from its trials' checkpoints (finished trials are not run again). The sweeps run in the
+# order (a), (c), (b): the w_en front says most about the energy term, so it comes before the paper's own SAC.
 #
 #   nohup bash benchmarks/campaign.sh $HOME/campaign > $HOME/campaign.log 2>&1 &
 #
@@ -29,7 +30,7 @@ sweep() {  # sweep DIR FLAGS...: a new sweep, or --resume of the one already in 
 
 sweep "$DIR/variants" --tasks trot,trot_energy,trot_mech_energy,trot_joint_accel --seeds 0,1,2 --preset "$PRESET" \
     --total_steps "$STEPS" --run_kwargs "$RUN"
-sweep "$DIR/paper" --tasks trot,trot_energy --seeds 0,1 --preset paper --total_steps "$STEPS" --run_kwargs "$RUN"
 sweep "$DIR/w_en" --tasks trot_energy --w_en 0,1e-3,3e-3,1e-2,3e-2 --seeds 0,1 --preset "$PRESET" \
     --total_steps "$STEPS" --run_kwargs "$RUN"
+sweep "$DIR/paper" --tasks trot,trot_energy --seeds 0,1 --preset paper --total_steps "$STEPS" --run_kwargs "$RUN"
 python benchmarks/campaign_report.py --variants "$DIR/variants" --paper "$DIR/paper" --w_en "$DIR/w_en" --ship
