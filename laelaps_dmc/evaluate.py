@@ -2,7 +2,7 @@
 the paper's section 4.
 
     python -m laelaps_dmc.evaluate \
-        --policy nominal,constant:agents/tuned_gait/gait.json,agents/trot_energy_sac/policy.pt \
+        --policy nominal,constant:agents/tuned_gait/gait.json,agents/trot_energy/policy.pt \
         --output_dir reports/trot_energy
 
 Policies (`--policy`, comma-separated): `nominal` (the task's constant action), `random` (uniform, seeded per

@@ -1,6 +1,6 @@
 r"""Exports a trained policy (`policy.pt`) to ONNX for the robot's computer: `python -m laelaps_dmc.export`.
 
-    python -m laelaps_dmc.export agents/trot_energy_sac/policy.pt --output policy.onnx
+    python -m laelaps_dmc.export agents/trot_energy/policy.pt --output policy.onnx
 
 The ONNX graph is the deterministic policy of `laelaps_dmc.load_policy`, end to end:
 

@@ -1,6 +1,6 @@
 r"""Watches a policy drive a Laelaps task in dm_control's interactive viewer: `python -m laelaps_dmc.view`.
 
-    python -m laelaps_dmc.view --task trot_energy --policy agents/trot_energy_sac/policy.pt
+    python -m laelaps_dmc.view --task trot_energy --policy agents/trot_energy/policy.pt
     python -m laelaps_dmc.view --task trot --policy nominal
     python -m laelaps_dmc.view --policy constant:agents/tuned_gait/gait.json --paused
 

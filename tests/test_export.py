@@ -20,7 +20,7 @@ from laelaps_dmc.observations import flatten_observation  # noqa: E402
 from laelaps_dmc.policy import build_mlp, policy_data  # noqa: E402
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-SHIPPED = os.path.join(ROOT, "agents", "trot_energy_sac", "policy.pt")
+SHIPPED = os.path.join(ROOT, "agents", "trot_energy", "policy.pt")
 
 
 def _session(path):

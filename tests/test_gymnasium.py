@@ -88,7 +88,7 @@ def test_spaces_and_the_observation_is_flatten_observation_of_the_dm_env():
 
 
 def test_shipped_policy_acts_on_the_gymnasium_observation():
-    policy = load_policy(os.path.join(ROOT, "agents", "trot_energy_sac", "policy.pt"))
+    policy = load_policy(os.path.join(ROOT, "agents", "trot_energy", "policy.pt"))
     env = gymnasium.make("laelaps_dmc/TrotEnergy-v0")
     dm = suite.load("laelaps", "trot_energy", task_kwargs={"random": 0})
     obs, _ = env.reset(seed=0)

@@ -19,7 +19,7 @@ from dm_control.viewer import runtime
 from laelaps_dmc import load_policy, policy as policy_lib, suite, view
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-SHIPPED = os.path.join(ROOT, "agents", "trot_energy_sac", "policy.pt")
+SHIPPED = os.path.join(ROOT, "agents", "trot_energy", "policy.pt")
 
 
 def _headless(task, policy_spec, seed, steps):
