@@ -6,7 +6,8 @@ of docs/results.md (issue 12), from the directories of `python -m laelaps_dmc.sw
 
 * `--variants DIR`: the sweep of the four reward variants over seeds (campaign part a). Its rows give Fig. 8b (the
   CoT per variant: the mean over seeds with a 95 % bootstrap interval over the seeds' means), and with `--ship` the
-  median seed of each variant (by final-evaluation CoT) is copied to `agents/<task>/`: policy.pt, config.json,
+  median seed of each variant (by final-evaluation CoT) that has `--min_seeds` (3) finished seeds is copied to
+  `agents/<task>/`: policy.pt, config.json,
   metrics.csv, learning_curve.png, the trial's 10-episode evaluation (evaluation.json, report.md, evaluation.png)
   and a README naming its provenance.
 * `--paper DIR`: the paper's SAC on trot and trot_energy (part b); its rows go into the tables beside the variants.
@@ -309,10 +310,15 @@ def report(args) -> int:
         sections.append("## Fig. 8b: the reward variants\n\n" + variants_table(groups) +
                         "\n\n![Fig. 8b](fig8b_cot.png)\n")
         if args.ship:
-            shipped = {t: ship(median_seed(rows), args.agents_dir) for t, rows in groups.items()}
-            sections.append("Shipped (median seed by CoT): " + ", ".join(
+            # A median needs the variant's every seed: a variant still training keeps its last shipped agent.
+            ready = {t: rows for t, rows in groups.items() if len(rows) >= args.min_seeds}
+            shipped = {t: ship(median_seed(rows), args.agents_dir) for t, rows in ready.items()}
+            sections.append("Shipped (median seed by CoT): " + (", ".join(
                 f"`{os.path.relpath(p, ROOT)}` (seed {median_seed(groups[t])['seed']})" for t, p in shipped.items())
-                + "\n")
+                or "none") + "\n")
+            waiting = [f"{t} ({len(rows)} of {args.min_seeds} seeds)" for t, rows in groups.items() if t not in ready]
+            if waiting:
+                sections.append("Not shipped yet: " + ", ".join(waiting) + "\n")
             compare = [t for t in ("trot", "trot_energy") if t in shipped]
             if compare:
                 results = [evaluate.evaluate("trot_energy", os.path.join(shipped[t], "policy.pt"), args.episodes,
@@ -350,6 +356,8 @@ def parse(argv=None):
     parser.add_argument("--paper", help="sweep directory of the paper's SAC on trot and trot_energy (part b)")
     parser.add_argument("--w_en", help="sweep directory of trot_energy over w_en (part c)")
     parser.add_argument("--ship", action="store_true", help="copy each variant's median seed to agents/<task>/")
+    parser.add_argument("--min_seeds", type=int, default=3,
+                        help="ship a variant only once it has this many finished seeds (issue 12 asks for 3)")
     parser.add_argument("--agents_dir", default=os.path.join(ROOT, "agents"))
     parser.add_argument("--results_csv", default=os.path.join(ROOT, "agents", "results.csv"))
     parser.add_argument("--output", default=os.path.join(ROOT, "docs", "results"))
@@ -359,6 +367,8 @@ def parse(argv=None):
     args = parser.parse_args(argv)
     if args.episodes < 1:
         parser.error(f"--episodes={args.episodes} must be >= 1")
+    if args.min_seeds < 1:
+        parser.error(f"--min_seeds={args.min_seeds} must be >= 1")
     return args
 
 

@@ -91,9 +91,13 @@ def test_campaign_report_ships_the_median_seed_and_writes_the_tables(swept, tmp_
     import campaign_report
     logdir, _ = swept
     out, agents = tmp_path / "results", tmp_path / "agents"
-    args = campaign_report.parse(["--variants", logdir, "--w_en", logdir, "--ship", "--agents_dir", str(agents),
-                                  "--results_csv", str(tmp_path / "results.csv"), "--output", str(out),
-                                  "--episodes", "1"])
+    common = ["--variants", logdir, "--ship", "--agents_dir", str(agents), "--results_csv",
+              str(tmp_path / "results.csv"), "--output", str(out), "--episodes", "1"]
+    # Two seeds are not the 3 a variant needs before its median ships: nothing is copied, and the tables say so.
+    assert campaign_report.report(campaign_report.parse(common)) == 0
+    assert not agents.exists() or not any(agents.iterdir())
+    assert "trot_energy (2 of 3 seeds)" in (out / "tables.md").read_text()
+    args = campaign_report.parse(common + ["--w_en", logdir, "--min_seeds", "2"])
     assert campaign_report.report(args) == 0
     rows = list(csv.DictReader(open(tmp_path / "results.csv")))
     assert {r["campaign"] for r in rows} == {"variants", "w_en"} and len(rows) == 4
