@@ -7,9 +7,8 @@ of docs/results.md (issue 12), from the directories of `python -m laelaps_dmc.sw
 * `--variants DIR`: the sweep of the four reward variants over seeds (campaign part a). Its rows give Fig. 8b (the
   CoT per variant: the mean over seeds with a 95 % bootstrap interval over the seeds' means), and with `--ship` the
   median seed of each variant (by final-evaluation CoT) that has `--min_seeds` (3) finished seeds is copied to
-  `agents/<task>/`: policy.pt, config.json,
-  metrics.csv, learning_curve.png, the trial's 10-episode evaluation (evaluation.json, report.md, evaluation.png)
-  and a README naming its provenance.
+  `agents/<task>/`: policy.pt, config.json, metrics.csv, learning_curve.png, the trial's 10-episode evaluation
+  (evaluation.json, report.md, evaluation.png) and a README naming its provenance.
 * `--paper DIR`: the paper's SAC on trot and trot_energy (part b); its rows go into the tables beside the variants.
 * `--w_en DIR`: trot_energy over w_en values and seeds (part c): the CoT-speed front (CoT, speed and success
   against w_en; the variants sweep's trot_energy rows join it when they share its algorithm and preset).
@@ -312,9 +311,10 @@ def report(args) -> int:
         if args.ship:
             # A median needs the variant's every seed: a variant still training keeps its last shipped agent.
             ready = {t: rows for t, rows in groups.items() if len(rows) >= args.min_seeds}
-            shipped = {t: ship(median_seed(rows), args.agents_dir) for t, rows in ready.items()}
+            medians = {t: median_seed(rows) for t, rows in ready.items()}
+            shipped = {t: ship(row, args.agents_dir) for t, row in medians.items()}
             sections.append("Shipped (median seed by CoT): " + (", ".join(
-                f"`{os.path.relpath(p, ROOT)}` (seed {median_seed(groups[t])['seed']})" for t, p in shipped.items())
+                f"`{os.path.relpath(p, ROOT)}` (seed {medians[t]['seed']})" for t, p in shipped.items())
                 or "none") + "\n")
             waiting = [f"{t} ({len(rows)} of {args.min_seeds} seeds)" for t, rows in groups.items() if t not in ready]
             if waiting:

@@ -1,5 +1,5 @@
-"""The agents shipped in agents/<task>/ load safely, act inside the action bounds on their own task, and carry the
-evaluation their README quotes."""
+"""The agents shipped in agents/<task>/ load safely, act inside the action bounds on their own task, and carry a
+strict-JSON evaluation made on that task."""
 
 import json
 from pathlib import Path
