@@ -16,7 +16,8 @@ of docs/results.md (issue 12), from the directories of `python -m laelaps_dmc.sw
   w_en), `eval_return_trend_last20` and `converged` (below). `--output DIR` (docs/results) gets fig8b_cot.png, w_en_front.png, trot_vs_trot_energy.png (paper Figs.
   5-7 from a fresh evaluation of the shipped trot and trot_energy agents and the tuned gait on trot_energy) and
   tables.md, which docs/results.md quotes. The runs table says for each run whether its evaluation return was
-  flat over the last 20 % of its steps (`convergence`).
+  flat over the last 20 % of its steps (`convergence`), and a last table sets each run's first evaluation against
+  its last 20 % (what training changed).
 
 Undefined values (a CoT when no episode moved forward) stay blank in the CSV and `n/a` in the tables, never NaN.
 """
@@ -94,6 +95,50 @@ def convergence(trial_dir: str) -> Dict:
     slope = np.polyfit(x, y, 1)[0]
     change = float(slope * (x.max() - x.min()) / max(abs(y.mean()), 1e-9))
     return {"evaluations": len(window), "change": change, "converged": abs(change) < CONVERGED_TOLERANCE}
+
+
+def start_and_end(trial_dir: str) -> Optional[Dict]:
+    """What training changed: the run's first evaluation (with an action prior and actor warm-up, the prior's own
+    gait) against the mean of the evaluations in its last CONVERGED_WINDOW of steps, on the same fixed episodes.
+    None without evaluations; a CoT mean skips evaluations whose CoT is undefined (None when all are)."""
+    evals = [e for e in plot_training.read_metrics(trial_dir).get("eval", []) if np.isfinite(e.get("return", np.nan))]
+    if not evals:
+        return None
+    last = max(e["step"] for e in evals)
+    window = [e for e in evals if e["step"] >= (1.0 - CONVERGED_WINDOW) * last]
+
+    def mean(rows, key):
+        values = [r[key] for r in rows if np.isfinite(r.get(key, np.nan))]
+        return float(np.mean(values)) if values else None
+
+    first = evals[0]
+    return {"first_step": int(first["step"]), "first": {k: mean([first], k) for k in ("cost_of_transport", "success",
+                                                                                          "return", "max_abs_yaw")},
+            "end_evaluations": len(window),
+            "end": {k: mean(window, k) for k in ("cost_of_transport", "success", "return", "max_abs_yaw")}}
+
+
+def start_end_table(rows: Sequence[Dict]) -> str:
+    """Per run: the first evaluation against the last 20 % of evaluations (5 fixed episodes each)."""
+    lines = ["| campaign | task | algorithm | seed | w_en | first evaluation (step): CoT, reached, return, max abs yaw "
+             "| last 20 % (evaluations): CoT, reached, return, max abs yaw | return change |", "|" + "---|" * 8]
+
+    def cells(d):
+        f = lambda v, fmt: "n/a" if v is None else format(v, fmt)  # noqa: E731
+        return (f"{f(d['cost_of_transport'], '.2f')}, {f(None if d['success'] is None else 100 * d['success'], '.0f')}"
+                f" %, {f(d['return'], '.1f')}, {f(d['max_abs_yaw'], '.3f')}")
+
+    for r in rows:
+        se = start_and_end(r["trial_dir"])
+        if se is None:
+            continue
+        w_en = "-" if r["w_en"] is None else format(r["w_en"], "g")
+        a, b = se["first"]["return"], se["end"]["return"]
+        change = "n/a" if a is None or b is None or abs(a) < 1e-9 else f"{100 * (b - a) / abs(a):+.1f} %"
+        lines.append(f"| {r[CAMPAIGN_COLUMN]} | {r['task']} | {group_label(r)} | {r['seed']} | {w_en} | "
+                     f"({se['first_step']}) {cells(se['first'])} | ({se['end_evaluations']}) {cells(se['end'])} | "
+                     f"{change} |")
+    return "\n".join(lines)
 
 
 def _converged_cell(row: Dict) -> str:
@@ -344,6 +389,10 @@ def report(args) -> int:
         sections.append("## The w_en front (trot_energy)\n\n" + w_en_table(groups_w) +
                         "\n\n![w_en front](w_en_front.png)\n")
     sections.append("## Every run\n\n" + runs_table(all_rows) + "\n")
+    sections.append("## What training changed: each run's first evaluation against its last 20 %\n\n"
+                    "The same 5 fixed episodes every time. With `--preset sample_efficient` the first evaluation "
+                    "comes while the actor is still in its critic-only warm-up, so it is the tuned gait itself.\n\n"
+                    + start_end_table(all_rows) + "\n")
     with open(os.path.join(args.output, "tables.md"), "w") as f:
         f.write("\n".join(sections))
     print(f"wrote {args.results_csv} ({len(all_rows)} runs) and {args.output}/tables.md")
