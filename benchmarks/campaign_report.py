@@ -248,11 +248,12 @@ def w_en_groups(rows: Sequence[Dict]) -> Dict[float, List[Dict]]:
 
 
 def plot_w_en_front(groups: Dict[float, List[Dict]], path: str, tuned: Optional[Dict] = None) -> None:
-    """CoT, speed and success against w_en (symlog axis so that w_en = 0 shows), mean over seeds with intervals."""
+    """CoT, speed and success against w_en (symlog axis so that w_en = 0 shows), mean over seeds with intervals, and
+    the front itself: each run's CoT against its speed, coloured by w_en."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    fig, axes = plt.subplots(1, 3, figsize=(14, 4))
+    fig, axes = plt.subplots(1, 4, figsize=(18, 4))
     w = np.array(list(groups))
     positive = w[w > 0]
     for ax, key, label in zip(axes, ("cost_of_transport", "speed", "success"),
@@ -274,6 +275,19 @@ def plot_w_en_front(groups: Dict[float, List[Dict]], path: str, tuned: Optional[
         ax.set_ylabel(label)
         ax.grid(alpha=0.3)
     axes[0].set_title("the energy weight's CoT-speed front (trot_energy)")
+    ax, cmap = axes[3], plt.get_cmap("viridis")
+    for i, (x, rows) in enumerate(groups.items()):
+        pts = [(r["speed"], r["cost_of_transport"]) for r in rows
+               if r["speed"] is not None and r["cost_of_transport"] is not None]
+        if pts:
+            ax.plot(*zip(*pts), "o", color=cmap(i / max(len(groups) - 1, 1)), label=f"w_en {x:g}")
+    if tuned is not None and tuned.get("speed") is not None:
+        ax.plot([tuned["speed"]], [tuned["cost_of_transport"]], "k*", ms=12, label="tuned constant gait")
+    ax.set_xlabel("speed [m/s]")
+    ax.set_ylabel("CoT")
+    ax.set_title("each run: CoT against speed")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(path, dpi=100)
     plt.close(fig)
