@@ -79,15 +79,24 @@ def write_results_csv(path: str, rows: Sequence[Dict]) -> None:
 CONVERGED_WINDOW, CONVERGED_TOLERANCE = 0.2, 0.1
 
 
+def _evaluations(trial_dir: str) -> List[Dict]:
+    """The run's eval rows of metrics.csv that have a finite return."""
+    return [e for e in plot_training.read_metrics(trial_dir).get("eval", []) if np.isfinite(e.get("return", np.nan))]
+
+
+def _last_window(evals: Sequence[Dict]) -> List[Dict]:
+    """The evaluations in the last CONVERGED_WINDOW of the run's steps."""
+    last = max(e["step"] for e in evals)
+    return [e for e in evals if e["step"] >= (1.0 - CONVERGED_WINDOW) * last]
+
+
 def convergence(trial_dir: str) -> Dict:
     """{"evaluations": n in the window, "change": the trend's change over the window / its mean return (None with
     fewer than 3 evaluations), "converged": bool or None} from the run's eval rows in metrics.csv."""
-    evals = plot_training.read_metrics(trial_dir).get("eval", [])
-    evals = [e for e in evals if np.isfinite(e.get("return", np.nan))]
+    evals = _evaluations(trial_dir)
     if not evals:
         return {"evaluations": 0, "change": None, "converged": None}
-    last = max(e["step"] for e in evals)
-    window = [e for e in evals if e["step"] >= (1.0 - CONVERGED_WINDOW) * last]
+    window = _last_window(evals)
     if len(window) < 3:
         return {"evaluations": len(window), "change": None, "converged": None}
     x = np.array([e["step"] for e in window])
@@ -101,21 +110,20 @@ def start_and_end(trial_dir: str) -> Optional[Dict]:
     """What training changed: the run's first evaluation (with an action prior and actor warm-up, the prior's own
     gait) against the mean of the evaluations in its last CONVERGED_WINDOW of steps, on the same fixed episodes.
     None without evaluations; a CoT mean skips evaluations whose CoT is undefined (None when all are)."""
-    evals = [e for e in plot_training.read_metrics(trial_dir).get("eval", []) if np.isfinite(e.get("return", np.nan))]
+    evals = _evaluations(trial_dir)
     if not evals:
         return None
-    last = max(e["step"] for e in evals)
-    window = [e for e in evals if e["step"] >= (1.0 - CONVERGED_WINDOW) * last]
+    window = _last_window(evals)
 
-    def mean(rows, key):
-        values = [r[key] for r in rows if np.isfinite(r.get(key, np.nan))]
-        return float(np.mean(values)) if values else None
+    def means(rows):
+        out = {}
+        for key in ("cost_of_transport", "success", "return", "max_abs_yaw"):
+            values = [r[key] for r in rows if np.isfinite(r.get(key, np.nan))]
+            out[key] = float(np.mean(values)) if values else None
+        return out
 
-    first = evals[0]
-    return {"first_step": int(first["step"]), "first": {k: mean([first], k) for k in ("cost_of_transport", "success",
-                                                                                          "return", "max_abs_yaw")},
-            "end_evaluations": len(window),
-            "end": {k: mean(window, k) for k in ("cost_of_transport", "success", "return", "max_abs_yaw")}}
+    return {"first_step": int(evals[0]["step"]), "first": means(evals[:1]),
+            "end_evaluations": len(window), "end": means(window)}
 
 
 def start_end_table(rows: Sequence[Dict]) -> str:
