@@ -38,7 +38,7 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(HERE)
 sys.path.insert(0, ROOT)
 
-from laelaps_dmc import evaluate, plot_training, statistics, sweep  # noqa: E402
+from laelaps_dmc import evaluate, plot_training, statistics, sweep, train  # noqa: E402
 
 #: The paper's reward variants (section 4, Fig. 8b) in the order of the figure.
 VARIANTS = ("trot", "trot_energy", "trot_mech_energy", "trot_joint_accel")
@@ -123,13 +123,31 @@ def start_and_end(trial_dir: str) -> Optional[Dict]:
         return out
 
     return {"first_step": int(evals[0]["step"]), "first": means(evals[:1]),
-            "end_evaluations": len(window), "end": means(window)}
+            "end_evaluations": len(window), "end": means(window), "best": best_learned(trial_dir, evals)}
+
+
+def best_learned(trial_dir: str, evals: Sequence[Dict]) -> Optional[Dict]:
+    """The learned policy's best evaluation by `train --keep_best cost_of_transport` (the lowest CoT of those that
+    reach every goal), among the evaluations after the actor's first update (`actor_warmup_updates` in the run's
+    config.json; before it the evaluations score the action prior). None when no evaluation qualifies."""
+    config_path = os.path.join(trial_dir, "config.json")
+    warmup = json.load(open(config_path)).get("learner", {}).get("actor_warmup_updates", 0) \
+        if os.path.isfile(config_path) else 0
+    scored = [(train.evaluation_score(e, "cost_of_transport"), e) for e in evals
+              if np.isfinite(e.get("updates", np.nan)) and e["updates"] > warmup]
+    scored = [(score, e) for score, e in scored if score is not None]
+    if not scored:
+        return None
+    best = max(scored, key=lambda se: se[0])[1]
+    return {"step": int(best["step"]), "cost_of_transport": float(best["cost_of_transport"]),
+            "return": float(best["return"]), "max_abs_yaw": float(best["max_abs_yaw"])}
 
 
 def start_end_table(rows: Sequence[Dict]) -> str:
     """Per run: the first evaluation against the last 20 % of evaluations (5 fixed episodes each)."""
     lines = ["| campaign | task | algorithm | seed | w_en | first evaluation (step): CoT, reached, return, max abs yaw "
-             "| last 20 % (evaluations): CoT, reached, return, max abs yaw | return change |", "|" + "---|" * 8]
+             "| last 20 % (evaluations): CoT, reached, return, max abs yaw | return change "
+             "| best learned evaluation, every goal reached (step): CoT, return, max abs yaw |", "|" + "---|" * 9]
 
     def cells(d):
         f = lambda v, fmt: "n/a" if v is None else format(v, fmt)  # noqa: E731
@@ -143,9 +161,12 @@ def start_end_table(rows: Sequence[Dict]) -> str:
         w_en = "-" if r["w_en"] is None else format(r["w_en"], "g")
         a, b = se["first"]["return"], se["end"]["return"]
         change = "n/a" if a is None or b is None or abs(a) < 1e-9 else f"{100 * (b - a) / abs(a):+.1f} %"
+        b = se["best"]
+        best = "none" if b is None else \
+            f"({b['step']}) {b['cost_of_transport']:.3f}, {b['return']:.1f}, {b['max_abs_yaw']:.3f}"
         lines.append(f"| {r[CAMPAIGN_COLUMN]} | {r['task']} | {group_label(r)} | {r['seed']} | {w_en} | "
                      f"({se['first_step']}) {cells(se['first'])} | ({se['end_evaluations']}) {cells(se['end'])} | "
-                     f"{change} |")
+                     f"{change} | {best} |")
     return "\n".join(lines)
 
 
@@ -413,7 +434,9 @@ def report(args) -> int:
     sections.append("## Every run\n\n" + runs_table(all_rows) + "\n")
     sections.append("## What training changed: each run's first evaluation against its last 20 %\n\n"
                     "The same 5 fixed episodes every time. With `--preset sample_efficient` the first evaluation "
-                    "comes while the actor is still in its critic-only warm-up, so it is the tuned gait itself.\n\n"
+                    "comes while the actor is still in its critic-only warm-up, so it is the tuned gait itself. The last "
+                    "column is the lowest-CoT evaluation after the actor's first update among those that reached "
+                    "every goal (what `train --keep_best cost_of_transport` keeps in best_policy.pt).\n\n"
                     + start_end_table(all_rows) + "\n")
     with open(os.path.join(args.output, "tables.md"), "w") as f:
         f.write("\n".join(sections))

@@ -23,6 +23,9 @@ from laelaps_dmc.randomization import DomainRandomization
 
 #: Physics backends of the training environments (RunConfig.backend).
 BACKENDS = ("mujoco", "mjx")
+#: What `best_policy.pt` keeps: the evaluation with the highest return, the lowest CoT of those that reach every
+#: goal, or no best policy at all.
+KEEP_BEST = ("return", "cost_of_transport", "none")
 #: Version of the config.json layout (1: the flat dict written before the typed configurations).
 CONFIG_VERSION = 2
 
@@ -291,6 +294,9 @@ class RunConfig:
     """The named preset (`config.PRESETS`) this run's defaults came from; empty: none."""
     checkpoint_every: int = 2000
     """checkpoint.pt and policy.pt every this many steps (and at the end)."""
+    keep_best: str = "return"
+    """Which evaluation's actor best_policy.pt keeps: return (the highest evaluation return, as SB3's EvalCallback),
+    cost_of_transport (the lowest CoT among the evaluations in which every episode reached the goal) or none."""
     device: str = "cpu"
     """Torch device of the learner and the policy; the physics always runs on the CPU."""
     torch_threads: int = 0
@@ -319,6 +325,8 @@ class RunConfig:
             raise ValueError(f"backend='mjx' batches num_envs={self.num_envs} robots in one process: frames_per_batch "
                              f"({self.frames_per_batch}) must be a multiple of it, with num_workers=1 and no "
                              "async_collection")
+        if self.keep_best not in KEEP_BEST:
+            raise ValueError(f"keep_best={self.keep_best!r}; valid values: {list(KEEP_BEST)}")
         if self.preset and self.preset not in PRESETS:
             raise ValueError(f"preset={self.preset!r}; valid presets: {sorted(PRESETS)}")
         if self.frames_per_batch % self.num_workers:

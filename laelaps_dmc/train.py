@@ -13,6 +13,7 @@ Outputs under --logdir:
   checkpoint.pt   the learner's state, counters, RNG states and the replay buffer's state (`laelaps_dmc.checkpoints`),
                   written atomically
   policy.pt       the actor alone, for `laelaps_dmc.load_policy`
+  best_policy.pt  the actor of the best evaluation so far by --keep_best (same format, plus its "evaluation")
   replay_buffer/  the memory-mapped replay storage
 
 Defaults, their sources and the checkpoint format: BUILD_NOTES.md, "Training".
@@ -21,6 +22,7 @@ Defaults, their sources and the checkpoint format: BUILD_NOTES.md, "Training".
 from __future__ import annotations
 
 import dataclasses
+import math
 import os
 import random
 import signal
@@ -40,6 +42,7 @@ from laelaps_dmc.config import LearnerConfig, RunConfig
 
 TASKS = suite.TASKS_BY_DOMAIN[suite.DOMAIN]
 CONFIG_FILE, CHECKPOINT_FILE, POLICY_FILE, REPLAY_DIR = "config.json", "checkpoint.pt", "policy.pt", "replay_buffer"
+BEST_POLICY_FILE = "best_policy.pt"
 #: Kept for callers of the earlier API: the checkpoint helpers live in `laelaps_dmc.checkpoints`.
 TrainError = CheckpointError
 load_checkpoint, check_checkpoint = checkpoints.load_checkpoint, checkpoints.check_checkpoint
@@ -53,7 +56,7 @@ _LOWER_BOUNDS = {"total_steps": 1, "num_workers": 1, "frames_per_batch": 1, "eva
                  "lr": 0.0, "utd_ratio": 0.0, "alpha_init": 0.0, "eval_every_seconds": 0.0,
                  "max_train_seconds": 0.0, "num_envs": 1}
 _ENUMS = {"task": TASKS, "activation": ("relu", "tanh", "elu"), "preset": ("",) + tuple(config_lib.PRESETS),
-          "backend": config_lib.BACKENDS}
+          "backend": config_lib.BACKENDS, "keep_best": config_lib.KEEP_BEST}
 _JSON_FIELDS = ("task_kwargs", "environment_kwargs")
 
 
@@ -246,6 +249,12 @@ class Run:
                                   f"{ckpt['replay']['len']}")
         checkpoints.set_rng_state(ckpt["rng"])
         self.counters["resumes"] += 1
+        # A kill between writing best_policy.pt and the next checkpoint leaves the file ahead of the checkpoint:
+        # the file is what the user has, so it is the bar later evaluations must clear.
+        on_disk = _best_evaluation(self.path(BEST_POLICY_FILE))
+        if on_disk and on_disk.get("criterion") == self.cfg.keep_best and \
+                on_disk["score"] > self.stats.get("best_eval", {}).get("score", -math.inf):
+            self.stats["best_eval"] = on_disk
 
     def policy_file(self):
         from laelaps_dmc import policy as policy_lib
@@ -298,11 +307,59 @@ class Run:
         result["train_seconds"] = self.counters["train_seconds"]
         self.stats["last_eval"] = result
         self._log("eval", **result)
+        self._keep_if_best(result)
         return time.perf_counter() - t0
+
+    def _keep_if_best(self, result):
+        """Writes best_policy.pt when this evaluation beats the best so far by --keep_best."""
+        criterion = self.cfg.keep_best
+        score = evaluation_score(result, criterion)
+        best = self.stats.get("best_eval") or {}
+        if score is None or (best.get("criterion") == criterion and score <= best["score"]):
+            return
+        self.stats["best_eval"] = {"criterion": criterion, "score": score, "step": self.counters["step"],
+                                   **{k: float(result[k]) for k in BEST_EVAL_KEYS if result.get(k) is not None}}
+        checkpoints.save_checkpoint(self.path(BEST_POLICY_FILE),
+                                    {**self.policy_file(), "evaluation": dict(self.stats["best_eval"])})
 
     def _log(self, kind, **values):
         self.log.log(kind, self.counters["step"], updates=self.counters["updates"],
                      episodes=self.counters["episodes"], **values)
+
+
+#: The evaluation means that best_policy.pt and the checkpoint's stats keep beside the score.
+BEST_EVAL_KEYS = ("return", "cost_of_transport", "success", "speed", "max_abs_yaw", "train_seconds")
+
+
+def evaluation_score(result: Dict[str, Any], criterion: str) -> Optional[float]:
+    """How good an evaluation is under --keep_best, higher is better; None: it cannot be the best.
+
+    return: the mean evaluation return. cost_of_transport: minus the mean CoT, and only for an evaluation in which
+    every episode reached the goal (a policy that falls short walks less far and can look cheap). A value that is
+    missing or not finite never qualifies.
+    """
+    if criterion == "none":
+        return None
+    if criterion == "return":
+        value = result.get("return")
+    elif criterion == "cost_of_transport":
+        cot = result.get("cost_of_transport")
+        value = None if cot is None or result.get("success") != 1.0 else -float(cot)
+    else:
+        raise ValueError(f"keep_best={criterion!r}; valid values: {list(config_lib.KEEP_BEST)}")
+    return float(value) if value is not None and math.isfinite(float(value)) else None
+
+
+def _best_evaluation(path: str) -> Optional[Dict[str, Any]]:
+    """The "evaluation" that a best_policy.pt records, or None when there is no readable one."""
+    if not os.path.isfile(path):
+        return None
+    try:
+        data = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception:  # a truncated file is not a bar to clear; the next best evaluation rewrites it
+        return None
+    evaluation = data.get("evaluation") if isinstance(data, dict) else None
+    return dict(evaluation) if isinstance(evaluation, dict) and "score" in evaluation else None
 
 
 def evaluate(env, policy, episodes: int) -> Dict[str, float]:
@@ -430,6 +487,12 @@ def train(cfg: RunConfig, resume: bool = False, explicit: Sequence[str] = ()) ->
           f"episodes; final eval return {result.get('return', float('nan')):.3f}, distance "
           f"{result.get('distance', float('nan')):.3f} m, CoT {'undefined' if cot is None else f'{cot:.3f}'}; "
           f"outputs in {cfg.logdir}", flush=True)
+    best = run.stats.get("best_eval")
+    if best:
+        best_cot = best.get("cost_of_transport")
+        print(f"best evaluation by {best['criterion']}: step {best['step']}, return {best['return']:.3f}, CoT "
+              f"{'undefined' if best_cot is None else f'{best_cot:.3f}'}, reached the goal {best['success']:.0%}; "
+              f"its actor is {os.path.join(cfg.logdir, BEST_POLICY_FILE)}", flush=True)
     return {**run.counters, "last_eval": result}
 
 

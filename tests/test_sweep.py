@@ -111,6 +111,7 @@ def test_campaign_report_ships_the_median_seed_and_writes_the_tables(swept, tmp_
     tables = (out / "tables.md").read_text()
     assert "Fig. 8b" in tables and "w_en front" in tables and "nan" not in tables.lower()
     assert "What training changed" in tables and tables.count("| variants | trot_energy |") >= 4  # runs + start/end
+    assert "best learned evaluation, every goal reached" in tables
     for name in ("fig8b_cot.png", "w_en_front.png", "trot_vs_trot_energy.png"):
         assert (out / name).stat().st_size > 10_000, name
 

@@ -107,6 +107,38 @@ def test_policy_file_of_the_run_acts_inside_the_bounds(tiny_run):
         timestep = env.step(action)
 
 
+def test_best_policy_is_the_actor_of_the_best_evaluation(tiny_run):
+    logdir, proc = tiny_run
+    evals = [r for r in _rows(logdir) if r["kind"] == "eval"]
+    assert len(evals) >= 2
+    best_row = max(evals, key=lambda r: float(r["return"]))  # --keep_best return, the default
+    policy = load_policy(os.path.join(logdir, train.BEST_POLICY_FILE))
+    data = torch.load(os.path.join(logdir, train.BEST_POLICY_FILE), weights_only=True)
+    assert data["evaluation"]["criterion"] == "return"
+    assert data["evaluation"]["step"] == int(best_row["step"]) == data["step"]
+    assert data["evaluation"]["score"] == pytest.approx(float(best_row["return"]), rel=1e-5)
+    assert policy.task_name == "trot_energy"
+    assert f"best evaluation by return: step {best_row['step']}" in proc.stdout
+    # The checkpoint remembers the bar, so a resumed run only replaces the file with a better evaluation.
+    ckpt = torch.load(os.path.join(logdir, "checkpoint.pt"), weights_only=True)
+    assert ckpt["stats"]["best_eval"]["score"] == data["evaluation"]["score"]
+
+
+def test_evaluation_score_ranks_by_the_chosen_criterion():
+    full = {"return": 120.0, "cost_of_transport": 0.95, "success": 1.0}
+    cheaper_but_short = {"return": 90.0, "cost_of_transport": 0.60, "success": 0.8}
+    cheaper = {"return": 110.0, "cost_of_transport": 0.90, "success": 1.0}
+    score = train.evaluation_score
+    assert score(full, "return") > score(cheaper, "return") > score(cheaper_but_short, "return")
+    assert score(cheaper, "cost_of_transport") > score(full, "cost_of_transport")
+    assert score(cheaper_but_short, "cost_of_transport") is None  # a missed goal never wins on CoT
+    assert score({"return": float("nan")}, "return") is None
+    assert score({"success": 1.0}, "cost_of_transport") is None  # CoT undefined: no forward motion
+    assert score(full, "none") is None
+    with pytest.raises(ValueError, match="keep_best='speed'.*cost_of_transport"):
+        score(full, "speed")
+
+
 def test_bad_flags_fail_fast(tiny_run, tmp_path):
     logdir, _ = tiny_run
     t0 = time.time()
