@@ -11,7 +11,7 @@ Each trial is `laelaps_dmc.train.train` with the `RunConfig` that `python -m lae
 (--w_en values go into task_kwargs["w_en"]; without --w_en the task's own w_en applies and names the trial), run in a
 child process of the Tune trial (train's stop signals need a main thread; when the trial's Ray worker stops or dies
 the child gets one SIGTERM, so train writes its checkpoint first). When training ends, the child evaluates the
-run's policy.pt with `laelaps_dmc.evaluate.evaluate` over `--eval_episodes` (10) seeded episodes from `--eval_seed`
+run's policy.pt (with --final_policy best: its best_policy.pt, the best of train's own evaluations) with `laelaps_dmc.evaluate.evaluate` over `--eval_episodes` (10) seeded episodes from `--eval_seed`
 (100, away from the training seeds) and writes `evaluation.json` (strict JSON) into the trial directory.
 
 The trial directories are the sweep's state, not Ray's experiment files: `--resume` resumes every unfinished trial
@@ -58,15 +58,17 @@ SWEEP_FILE, RESULTS_FILE, TRIALS_DIR, RAY_DIR = "sweep.json", "results.csv", "tr
 EVALUATION_FILE, TRAIN_LOG, LOCK_FILE = "evaluation.json", "train.log", ".sweep.lock"
 #: Flags a bare `--resume` takes from sweep.json.
 SAVED_FLAGS = ("tasks", "seeds", "algo", "preset", "w_en", "total_steps", "task_kwargs", "run_kwargs",
-               "eval_episodes", "eval_seed", "cpus_per_trial", "max_failures")
+               "eval_episodes", "eval_seed", "cpus_per_trial", "max_failures", "final_policy")
+#: --final_policy: the actor file the final evaluation scores.
+FINAL_POLICIES = {"last": "policy.pt", "best": "best_policy.pt"}
 #: Train flags the sweep sets itself (per trial), so --run_kwargs may not.
 OWN_TRAIN_FLAGS = ("task", "seed", "algo", "preset", "total_steps", "task_kwargs", "logdir", "progress")
 #: results.csv, one row per evaluated trial. total_steps: the budget; steps: the steps trained; train_seconds: the
 #: training wall-clock over all resumes without train's own evaluations [s]; the metric columns are means over the
-#: final evaluation's episodes (success / fallen: rates), the CoT with its 95 % bootstrap interval and the number of
+#: final evaluation's episodes (success / fallen: rates; policy: the actor file they score), the CoT with its 95 % bootstrap interval and the number of
 #: episodes it covers (an episode that did not move forward has no CoT).
 RESULT_COLUMNS = ("trial", "task", "algo", "preset", "seed", "w_en", "total_steps", "steps", "train_seconds",
-                  "eval_episodes", "eval_seeds", "cost_of_transport", "cost_of_transport_low",
+                  "policy", "eval_episodes", "eval_seeds", "cost_of_transport", "cost_of_transport_low",
                   "cost_of_transport_high", "cost_of_transport_episodes", "success", "speed", "max_abs_yaw",
                   "distance", "fallen")
 #: Seconds between a trial's progress reports to Tune (a read of the tail of its metrics.csv).
@@ -158,6 +160,7 @@ def make_specs(s: Dict[str, Any], logdir: str) -> List[Dict[str, Any]]:
                     "name": name, "logdir": trial_logdir, "task": task, "algo": cfg.learner.algo,
                     "preset": cfg.preset, "seed": seed, "w_en": w_eff if uses_w_en(task) else None,
                     "total_steps": s["total_steps"], "eval_episodes": s["eval_episodes"], "eval_seed": s["eval_seed"],
+                    "final_policy": s["final_policy"],
                     "train_argv": train_argv(task, seed, s["total_steps"], trial_logdir, task_kwargs, s["algo"],
                                              s["preset"], s["run_kwargs"], s["cpus_per_trial"]),
                     "cwd": os.getcwd()})
@@ -197,7 +200,8 @@ def is_complete(spec: Dict[str, Any]) -> bool:
         return False
     seeds = data["evaluation"].get("seeds", [])
     return (data.get("total_steps") == spec["total_steps"] and len(seeds) == spec["eval_episodes"]
-            and bool(seeds) and seeds[0] == spec["eval_seed"])
+            and bool(seeds) and seeds[0] == spec["eval_seed"]
+            and data.get("final_policy", "last") == spec.get("final_policy", "last"))
 
 
 def _clear_unresumable(logdir: str) -> None:
@@ -333,13 +337,20 @@ def trial_process(spec: Dict[str, Any]) -> int:
     if result.get("stopped"):
         return STOPPED_EXIT
     t0 = time.time()
-    report = evaluate_lib.evaluate(cfg.task, os.path.join(cfg.logdir, train.POLICY_FILE), spec["eval_episodes"],
+    final_policy = spec.get("final_policy", "last")
+    policy_file = FINAL_POLICIES[final_policy]
+    if not os.path.isfile(os.path.join(cfg.logdir, policy_file)):
+        # No evaluation qualified for best_policy.pt (e.g. none reached every goal): the last actor, and the row says so.
+        print(f"{spec['name']}: no {policy_file} (no evaluation qualified under --keep_best "
+              f"{cfg.keep_best}); the final evaluation scores {train.POLICY_FILE}", flush=True)
+        policy_file = train.POLICY_FILE
+    report = evaluate_lib.evaluate(cfg.task, os.path.join(cfg.logdir, policy_file), spec["eval_episodes"],
                                    spec["eval_seed"], task_kwargs=cfg.task_kwargs, label=spec["name"])
     checkpoints.write_json(os.path.join(cfg.logdir, EVALUATION_FILE), {
         "trial": spec["name"], "task": cfg.task, "algo": cfg.learner.algo, "preset": cfg.preset, "seed": cfg.seed,
         "w_en": spec["w_en"], "total_steps": spec["total_steps"], "steps": int(result["step"]),
         "train_seconds": float(result.get("train_seconds", 0.0)), "updates": int(result["updates"]),
-        "evaluation_seconds": time.time() - t0, "policy": train.POLICY_FILE,
+        "evaluation_seconds": time.time() - t0, "policy": policy_file, "final_policy": final_policy,
         "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), "evaluation": report})
     print(f"{spec['name']}: final evaluation over {spec['eval_episodes']} episodes written to {EVALUATION_FILE}",
           flush=True)
@@ -436,6 +447,7 @@ def result_row(data: Dict[str, Any]) -> Dict[str, Any]:
     summary, ci, seeds = ev["summary"], ev["ci95"], ev["seeds"]
     row = {k: data.get(k) for k in ("trial", "task", "algo", "preset", "seed", "w_en", "total_steps", "steps",
                                     "train_seconds")}
+    row["policy"] = data.get("policy", FINAL_POLICIES["last"])
     row["preset"] = row["preset"] or None
     row.update({"eval_episodes": len(ev["episodes"]), "eval_seeds": f"{seeds[0]}-{seeds[-1]}",
                 "cost_of_transport": summary["cost_of_transport"]["mean"],
@@ -593,6 +605,10 @@ def define_flags(fv: flags.FlagValues = flags.FLAGS) -> None:
                         "'{\"buffer_size\": 1000, \"eval_every\": 0}' (not: " + ", ".join(OWN_TRAIN_FLAGS) + ")",
                         flag_values=fv)
     flags.DEFINE_integer("eval_episodes", 10, "episodes of each trial's final evaluation", flag_values=fv)
+    flags.DEFINE_enum("final_policy", "last", list(FINAL_POLICIES), "the actor each trial's final evaluation "
+                      "scores: last (policy.pt) or best (best_policy.pt, the best of train's evaluations by its "
+                      "--keep_best, set with --run_kwargs '{\"keep_best\": \"cost_of_transport\"}')",
+                      flag_values=fv)
     flags.DEFINE_integer("eval_seed", 100, "seed of the final evaluation's first episode (then +1, ...; away from "
                          "the training seeds)", flag_values=fv)
 
@@ -638,6 +654,9 @@ def check_settings(raw: Dict[str, Any]) -> Dict[str, Any]:
     cli.check(s["max_failures"] >= 0, "max_failures", s["max_failures"], "an integer >= 0")
     s["task_kwargs"] = cli.json_dict("task_kwargs", raw["task_kwargs"])
     s["run_kwargs"] = cli.json_dict("run_kwargs", raw["run_kwargs"])
+    cli.check(s["final_policy"] in FINAL_POLICIES, "final_policy", s["final_policy"], f"one of {list(FINAL_POLICIES)}")
+    cli.check(not (s["final_policy"] == "best" and s["run_kwargs"].get("keep_best") == "none"), "final_policy",
+              s["final_policy"], "last when --run_kwargs sets keep_best none (no best_policy.pt is written)")
     if s["w_en"]:
         cli.check("w_en" not in s["task_kwargs"], "task_kwargs", raw["task_kwargs"], "no w_en beside --w_en")
         for task in s["tasks"]:

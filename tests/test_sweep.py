@@ -66,7 +66,7 @@ def test_two_trial_sweep_trains_evaluates_and_writes_results(swept):
     for seed, row in enumerate(rows):
         assert (row["task"], row["algo"], row["seed"], row["w_en"]) == ("trot_energy", "sac", str(seed), "0.0003")
         assert row["total_steps"] == row["steps"] == "30" and float(row["train_seconds"]) > 0
-        assert row["eval_episodes"] == "1" and row["eval_seeds"] == "100-100"
+        assert row["eval_episodes"] == "1" and row["eval_seeds"] == "100-100" and row["policy"] == "policy.pt"
         assert "nan" not in [v.lower() for v in row.values()]
         trial = _trial(logdir, row["trial"])
         data = _strict_json(os.path.join(trial, "evaluation.json"))
@@ -219,3 +219,30 @@ def test_progress_reads_only_complete_rows(tmp_path):
     assert out == {"phase": "train", "step": 20, "episodes": 2, "ep_return": -1.0, "ep_distance": -0.1,
                    "eval_distance": 0.75, "train_seconds": 12}  # the last episode's CoT is undefined
     assert sweep.progress(spec, tail_bytes=60)["step"] == 20  # a tail that starts inside a row
+
+
+def test_final_policy_best_scores_best_policy_without_training_again(swept, tmp_path):
+    import shutil
+    import torch
+    logdir, _ = swept
+    copy = str(tmp_path / "copy")
+    shutil.copytree(logdir, copy)  # the module's sweep stays as the other tests expect it
+    before = {r["trial"]: r for r in _results(copy)}
+    proc, _ = _sweep("--logdir", copy, "--resume", "--final_policy", "best")
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    seeds = json.load(open(os.path.join(copy, "sweep.json")))["seeds"]  # what the earlier tests left
+    n = len(seeds)
+    assert f"{n} trials, 0 already evaluated, {n} to run" in proc.stdout  # another actor is another evaluation
+    for row in [r for r in _results(copy) if r["seed"] in seeds]:
+        assert row["policy"] == "best_policy.pt" and row["steps"] == before[row["trial"]]["steps"]
+        data = _strict_json(os.path.join(_trial(copy, row["trial"]), "evaluation.json"))
+        assert data["final_policy"] == "best" and data["policy"] == "best_policy.pt"
+        ckpt = torch.load(os.path.join(_trial(copy, row["trial"]), "checkpoint.pt"), weights_only=True)
+        assert ckpt["counters"]["step"] == int(row["steps"])  # not trained again
+        # With eval_every 0 the run's evaluations are its final ones; the last (no earlier one beat it on return, or
+        # best_policy.pt is an earlier actor) scores the same as policy.pt when best_policy.pt is the last actor.
+        best = torch.load(os.path.join(_trial(copy, row["trial"]), "best_policy.pt"), weights_only=True)
+        if best["step"] == ckpt["counters"]["step"]:
+            assert row["cost_of_transport"] == before[row["trial"]]["cost_of_transport"]
+    proc, _ = _sweep("--logdir", copy, "--resume")  # sweep.json now says best: nothing to do
+    assert f"{n} trials, {n} already evaluated, 0 to run" in proc.stdout, proc.stdout[-2000:]
