@@ -251,9 +251,9 @@ class Run:
         self.counters["resumes"] += 1
         # A kill between writing best_policy.pt and the next checkpoint leaves the file ahead of the checkpoint:
         # the file is what the user has, so it is the bar later evaluations must clear.
-        on_disk = _best_evaluation(self.path(BEST_POLICY_FILE))
-        if on_disk and on_disk.get("criterion") == self.cfg.keep_best and \
-                on_disk["score"] > self.stats.get("best_eval", {}).get("score", -math.inf):
+        on_disk, known = _best_evaluation(self.path(BEST_POLICY_FILE)), self.stats.get("best_eval") or {}
+        if on_disk and on_disk.get("criterion") == self.cfg.keep_best and (
+                known.get("criterion") != self.cfg.keep_best or on_disk["score"] > known["score"]):
             self.stats["best_eval"] = on_disk
 
     def policy_file(self):

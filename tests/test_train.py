@@ -124,6 +124,22 @@ def test_best_policy_is_the_actor_of_the_best_evaluation(tiny_run):
     assert ckpt["stats"]["best_eval"]["score"] == data["evaluation"]["score"]
 
 
+def test_a_best_policy_ahead_of_the_checkpoint_survives_a_resume(tiny_run, tmp_path):
+    """Killed between writing best_policy.pt and the next checkpoint, the file holds a better evaluation than the
+    checkpoint knows: the resumed run must not replace it with a worse one."""
+    logdir, _ = tiny_run
+    copy = str(tmp_path / "copy")
+    shutil.copytree(logdir, copy)
+    path = os.path.join(copy, train.BEST_POLICY_FILE)
+    data = torch.load(path, weights_only=True)
+    data["evaluation"]["score"] = 1e9  # better than any return the resumed run's evaluations can have
+    torch.save(data, path)
+    proc = _run("--logdir", copy, "--resume", "--total_steps", "130")
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert torch.load(path, weights_only=True)["evaluation"]["score"] == 1e9
+    assert torch.load(os.path.join(copy, "checkpoint.pt"), weights_only=True)["stats"]["best_eval"]["score"] == 1e9
+
+
 def test_evaluation_score_ranks_by_the_chosen_criterion():
     full = {"return": 120.0, "cost_of_transport": 0.95, "success": 1.0}
     cheaper_but_short = {"return": 90.0, "cost_of_transport": 0.60, "success": 0.8}
