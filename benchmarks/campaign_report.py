@@ -434,9 +434,10 @@ def report(args) -> int:
     sections.append("## Every run\n\n" + runs_table(all_rows) + "\n")
     sections.append("## What training changed: each run's first evaluation against its last 20 %\n\n"
                     "The same 5 fixed episodes every time. With `--preset sample_efficient` the first evaluation "
-                    "comes while the actor is still in its critic-only warm-up, so it is the tuned gait itself. The last "
-                    "column is the lowest-CoT evaluation after the actor's first update among those that reached "
-                    "every goal (what `train --keep_best cost_of_transport` keeps in best_policy.pt).\n\n"
+                    "comes while the actor is still in its critic-only warm-up, so it is the tuned gait itself. "
+                    "The last column is the lowest-CoT evaluation after the actor's first update among those "
+                    "that reached every goal (what `train --keep_best cost_of_transport` keeps in "
+                    "best_policy.pt).\n\n"
                     + start_end_table(all_rows) + "\n")
     with open(os.path.join(args.output, "tables.md"), "w") as f:
         f.write("\n".join(sections))

@@ -11,8 +11,9 @@ Each trial is `laelaps_dmc.train.train` with the `RunConfig` that `python -m lae
 (--w_en values go into task_kwargs["w_en"]; without --w_en the task's own w_en applies and names the trial), run in a
 child process of the Tune trial (train's stop signals need a main thread; when the trial's Ray worker stops or dies
 the child gets one SIGTERM, so train writes its checkpoint first). When training ends, the child evaluates the
-run's policy.pt (with --final_policy best: its best_policy.pt, the best of train's own evaluations) with `laelaps_dmc.evaluate.evaluate` over `--eval_episodes` (10) seeded episodes from `--eval_seed`
-(100, away from the training seeds) and writes `evaluation.json` (strict JSON) into the trial directory.
+run's policy.pt (with --final_policy best: its best_policy.pt, the best of train's own evaluations) with
+`laelaps_dmc.evaluate.evaluate` over `--eval_episodes` (10) seeded episodes from `--eval_seed` (100, away from the
+training seeds) and writes `evaluation.json` (strict JSON) into the trial directory.
 
 The trial directories are the sweep's state, not Ray's experiment files: `--resume` resumes every unfinished trial
 from its own checkpoint.pt (a trial killed before its first checkpoint starts over) and skips every trial whose
@@ -65,8 +66,8 @@ FINAL_POLICIES = {"last": "policy.pt", "best": "best_policy.pt"}
 OWN_TRAIN_FLAGS = ("task", "seed", "algo", "preset", "total_steps", "task_kwargs", "logdir", "progress")
 #: results.csv, one row per evaluated trial. total_steps: the budget; steps: the steps trained; train_seconds: the
 #: training wall-clock over all resumes without train's own evaluations [s]; the metric columns are means over the
-#: final evaluation's episodes (success / fallen: rates; policy: the actor file they score), the CoT with its 95 % bootstrap interval and the number of
-#: episodes it covers (an episode that did not move forward has no CoT).
+#: final evaluation's episodes (success / fallen: rates; policy: the actor file they score), the CoT with its 95 %
+#: bootstrap interval and the number of episodes it covers (an episode that did not move forward has no CoT).
 RESULT_COLUMNS = ("trial", "task", "algo", "preset", "seed", "w_en", "total_steps", "steps", "train_seconds",
                   "policy", "eval_episodes", "eval_seeds", "cost_of_transport", "cost_of_transport_low",
                   "cost_of_transport_high", "cost_of_transport_episodes", "success", "speed", "max_abs_yaw",
@@ -340,7 +341,7 @@ def trial_process(spec: Dict[str, Any]) -> int:
     final_policy = spec.get("final_policy", "last")
     policy_file = FINAL_POLICIES[final_policy]
     if not os.path.isfile(os.path.join(cfg.logdir, policy_file)):
-        # No evaluation qualified for best_policy.pt (e.g. none reached every goal): the last actor, and the row says so.
+        # No evaluation qualified for best_policy.pt (e.g. none reached every goal): the last actor, and it says so.
         print(f"{spec['name']}: no {policy_file} (no evaluation qualified under --keep_best "
               f"{cfg.keep_best}); the final evaluation scores {train.POLICY_FILE}", flush=True)
         policy_file = train.POLICY_FILE
