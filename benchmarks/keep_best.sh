@@ -10,7 +10,7 @@
 # that actor on the 10 unseen episodes (sweep --final_policy best). 4 trials of ~32 min, two at a time: ~1.1 h on
 # two cores. Resumable like the campaign: run it again with the same DIR.
 set -uo pipefail
-DIR=${1:?usage: bash benchmarks/keep_best.sh DIR  (the campaign's directory, outside the work tree)}
+DIR=${1:?usage: bash benchmarks/keep_best.sh DIR  (the campaign directory, outside the work tree)}
 STEPS=${STEPS:-20000}
 RUN='{"eval_every": 1000, "eval_episodes": 5, "keep_best": "cost_of_transport"}'
 cd "$(dirname "$0")/.."
