@@ -38,7 +38,7 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(HERE)
 sys.path.insert(0, ROOT)
 
-from laelaps_dmc import evaluate, plot_training, statistics, sweep, train  # noqa: E402
+from laelaps_dmc import checkpoints, evaluate, plot_training, statistics, sweep, train  # noqa: E402
 
 #: The paper's reward variants (section 4, Fig. 8b) in the order of the figure.
 VARIANTS = ("trot", "trot_energy", "trot_mech_energy", "trot_joint_accel")
@@ -131,8 +131,8 @@ def best_learned(trial_dir: str, evals: Sequence[Dict]) -> Optional[Dict]:
     reach every goal), among the evaluations after the actor's first update (`actor_warmup_updates` in the run's
     config.json; before it the evaluations score the action prior). None when no evaluation qualifies."""
     config_path = os.path.join(trial_dir, "config.json")
-    warmup = json.load(open(config_path)).get("learner", {}).get("actor_warmup_updates", 0) \
-        if os.path.isfile(config_path) else 0
+    config = checkpoints.read_json(config_path) if os.path.isfile(config_path) else {}
+    warmup = config.get("learner", {}).get("actor_warmup_updates", 0)
     scored = [(train.evaluation_score(e, "cost_of_transport"), e) for e in evals
               if np.isfinite(e.get("updates", np.nan)) and e["updates"] > warmup]
     scored = [(score, e) for score, e in scored if score is not None]
@@ -161,9 +161,9 @@ def start_end_table(rows: Sequence[Dict]) -> str:
         w_en = "-" if r["w_en"] is None else format(r["w_en"], "g")
         a, b = se["first"]["return"], se["end"]["return"]
         change = "n/a" if a is None or b is None or abs(a) < 1e-9 else f"{100 * (b - a) / abs(a):+.1f} %"
-        b = se["best"]
-        best = "none" if b is None else \
-            f"({b['step']}) {b['cost_of_transport']:.3f}, {b['return']:.1f}, {b['max_abs_yaw']:.3f}"
+        kept = se["best"]
+        best = "none" if kept is None else \
+            f"({kept['step']}) {kept['cost_of_transport']:.3f}, {kept['return']:.1f}, {kept['max_abs_yaw']:.3f}"
         lines.append(f"| {r[CAMPAIGN_COLUMN]} | {r['task']} | {group_label(r)} | {r['seed']} | {w_en} | "
                      f"({se['first_step']}) {cells(se['first'])} | ({se['end_evaluations']}) {cells(se['end'])} | "
                      f"{change} | {best} |")

@@ -251,9 +251,9 @@ class Run:
         self.counters["resumes"] += 1
         # A kill between writing best_policy.pt and the next checkpoint leaves the file ahead of the checkpoint:
         # the file is what the user has, so it is the bar later evaluations must clear.
-        on_disk, known = _best_evaluation(self.path(BEST_POLICY_FILE)), self.stats.get("best_eval") or {}
-        if on_disk and on_disk.get("criterion") == self.cfg.keep_best and (
-                known.get("criterion") != self.cfg.keep_best or on_disk["score"] > known["score"]):
+        on_disk = _best_evaluation(self.path(BEST_POLICY_FILE))
+        if on_disk and on_disk.get("criterion") == self.cfg.keep_best and \
+                _beats(on_disk["score"], self.cfg.keep_best, self.stats.get("best_eval")):
             self.stats["best_eval"] = on_disk
 
     def policy_file(self):
@@ -314,8 +314,7 @@ class Run:
         """Writes best_policy.pt when this evaluation beats the best so far by --keep_best."""
         criterion = self.cfg.keep_best
         score = evaluation_score(result, criterion)
-        best = self.stats.get("best_eval") or {}
-        if score is None or (best.get("criterion") == criterion and score <= best["score"]):
+        if score is None or not _beats(score, criterion, self.stats.get("best_eval")):
             return
         self.stats["best_eval"] = {"criterion": criterion, "score": score, "step": self.counters["step"],
                                    **{k: float(result[k]) for k in BEST_EVAL_KEYS if result.get(k) is not None}}
@@ -348,6 +347,11 @@ def evaluation_score(result: Dict[str, Any], criterion: str) -> Optional[float]:
     else:
         raise ValueError(f"keep_best={criterion!r}; valid values: {list(config_lib.KEEP_BEST)}")
     return float(value) if value is not None and math.isfinite(float(value)) else None
+
+
+def _beats(score: float, criterion: str, best: Optional[Dict[str, Any]]) -> bool:
+    """A score under `criterion` beats the recorded best (always, when that was kept by another criterion)."""
+    return not best or best.get("criterion") != criterion or score > best["score"]
 
 
 def _best_evaluation(path: str) -> Optional[Dict[str, Any]]:
