@@ -223,6 +223,11 @@ class LearnerConfig:
     actor_warmup_updates: int = 0
     """Critic-only gradient steps before the actor and the entropy coefficient start learning: the critics first
     learn the value of the (prior-centred) exploration policy, so the actor's first steps follow a fitted Q."""
+    prior_weight: float = 0.0
+    """Weight [Q units] of a behaviour-regularisation term that holds the learner near the action prior: the actor's
+    loss gains prior_weight * mean_i u_i(s)^2, where u(s) = tanh(loc(s)) is the deterministic normalised action, 0 at
+    the prior (TD3+BC, Fujimoto & Gu 2021, with the prior gait as the behaviour; their alpha = 2.5 corresponds to
+    mean|Q| / 2.5). 0: none (the paper's SAC)."""
 
     def __post_init__(self):
         object.__setattr__(self, "hidden_sizes", tuple(int(h) for h in self.hidden_sizes))
@@ -244,6 +249,9 @@ class LearnerConfig:
                              "the last layer's scale bias, which only a shrunk last layer leaves in charge)")
         if int(self.actor_warmup_updates) != self.actor_warmup_updates or self.actor_warmup_updates < 0:
             raise ValueError(f"actor_warmup_updates={self.actor_warmup_updates!r} must be an integer >= 0")
+        if not (isinstance(self.prior_weight, (int, float)) and math.isfinite(self.prior_weight)
+                and self.prior_weight >= 0):
+            raise ValueError(f"prior_weight={self.prior_weight!r} must be a finite number >= 0 (0: no prior term)")
         if not 0.0 <= self.adam_beta1 < 1.0:
             raise ValueError(f"adam_beta1={self.adam_beta1!r} must lie in [0, 1)")
         if not self.hidden_sizes or min(self.hidden_sizes) < 1:

@@ -80,6 +80,8 @@ class SACLearner:
         self.loss = self.loss.to(self.device)
         self.optimizers = agent_lib.make_optimizers(self.loss, lr=config.lr, betas=(config.adam_beta1, 0.999))
         self.updates = 0
+        if config.prior_weight:
+            self.LOG_KEYS = (*type(self).LOG_KEYS, "loss_prior")
 
     def _make_loss(self):
         c = self.config
@@ -90,12 +92,23 @@ class SACLearner:
     def policy(self):
         return self.actor
 
+    def prior_loss(self, batch) -> torch.Tensor:
+        """prior_weight * E_s[mean_i u_i(s)^2], u = tanh(loc): the deterministic normalised action's squared
+        distance from the action prior (0 in these coordinates), which pulls the actor back toward the prior gait.
+        The actor module's parameters are the loss's, so the gradient reaches the trained actor."""
+        loc = self.actor_mlp()(batch[agent_lib.OBSERVATION_KEY]).chunk(2, dim=-1)[0]
+        return self.config.prior_weight * torch.tanh(loc).pow(2).mean()
+
     def update(self, batch) -> Dict[str, torch.Tensor]:
-        out = self.loss(batch.to(self.device))
+        batch = batch.to(self.device)
+        out = dict(self.loss(batch).items())
         if self.updates < self.config.actor_warmup_updates:  # critics only: the actor has no grad, Adam skips it
             total = out["loss_qvalue"]
         else:
             total = out["loss_actor"] + out["loss_qvalue"] + out["loss_alpha"]
+            if self.config.prior_weight:
+                out["loss_prior"] = self.prior_loss(batch)
+                total = total + out["loss_prior"]
         for opt in self.optimizers.values():
             opt.zero_grad(set_to_none=True)
         total.backward()
@@ -103,7 +116,7 @@ class SACLearner:
             opt.step()
         self.target_updater.step()
         self.updates += 1
-        return {k: out[k].detach() for k in self.LOG_KEYS}
+        return {k: out[k].detach() for k in self.LOG_KEYS if k in out}
 
     def state_dict(self) -> dict:
         return {"loss": self.loss.state_dict(), "updates": self.updates,
@@ -166,7 +179,12 @@ class CrossQLearner(SACLearner):
         if self.updates % self.config.policy_delay == 0 and self.updates > self.config.actor_warmup_updates:
             loss_actor, meta = self.loss.actor_loss(batch)
             loss_alpha = self.loss.alpha_loss(log_prob=meta["log_prob"], tensordict=batch)
-            self._step(("actor", "alpha"), loss_actor + loss_alpha)
+            total = loss_actor + loss_alpha
+            if self.config.prior_weight:
+                loss_prior = self.prior_loss(batch)
+                total = total + loss_prior
+                out["loss_prior"] = loss_prior.detach()
+            self._step(("actor", "alpha"), total)
             out.update(loss_actor=loss_actor.detach(), loss_alpha=loss_alpha.detach(),
                        entropy=-meta["log_prob"].detach().mean())
         out["alpha"] = self.loss.log_alpha.detach().exp()

@@ -236,3 +236,34 @@ def test_the_sample_efficient_preset_is_the_benchmarked_configuration():
     assert preset.learner.action_prior == "tuned" and preset.learner.actor_warmup_updates > 0
     assert config("--preset", "sample_efficient", "--alpha_init", "0.5").learner.alpha_init == 0.5  # flags win
     assert config("--preset", "paper").learner == config().learner
+
+
+@pytest.mark.parametrize("algo", ["sac", "crossq"])
+def test_prior_weight_pulls_the_deterministic_action_toward_the_prior(algo):
+    from laelaps_dmc import agent as agent_lib, learners
+    from laelaps_dmc.config import LearnerConfig
+    env = torchrl_env.make_env("trot_energy", 0)
+    buffer = agent_lib.make_replay_buffer(64, 32)
+    buffer.extend(env.rollout(32, break_when_any_done=False).reshape(-1).select(*agent_lib.REPLAY_KEYS))
+    obs = buffer.sample()[torchrl_env.OBSERVATION_KEY]
+    n = env.action_spec.shape[-1]
+
+    def distance_after_training(prior_weight):
+        torch.manual_seed(0)
+        learner = learners.make_learner(LearnerConfig(algo=algo, prior_weight=prior_weight, lr=3e-3,
+                                                      batch_size=32), env)
+        with torch.no_grad():
+            start = torch.tanh(learner.actor_mlp()(obs)[:, :n]).pow(2).mean().item()
+        logs = [learner.update(buffer.sample()) for _ in range(30)]
+        with torch.no_grad():
+            end = torch.tanh(learner.actor_mlp()(obs)[:, :n]).pow(2).mean().item()
+        return start, end, logs
+
+    start, held, logs = distance_after_training(1000.0)
+    assert "loss_prior" in learners.make_learner(LearnerConfig(algo=algo, prior_weight=1.0), env).LOG_KEYS
+    assert any("loss_prior" in log and log["loss_prior"] > 0 for log in logs)
+    _, free, logs_free = distance_after_training(0.0)
+    assert not any("loss_prior" in log for log in logs_free)
+    assert held < 0.25 * start and held < 0.25 * free  # without the term the actor moves off the prior
+    with pytest.raises(ValueError, match="prior_weight"):
+        LearnerConfig(prior_weight=-1.0)
