@@ -224,10 +224,11 @@ class LearnerConfig:
     """Critic-only gradient steps before the actor and the entropy coefficient start learning: the critics first
     learn the value of the (prior-centred) exploration policy, so the actor's first steps follow a fitted Q."""
     prior_weight: float = 0.0
-    """Weight [Q units] of a behaviour-regularisation term that holds the learner near the action prior: the actor's
-    loss gains prior_weight * mean_i u_i(s)^2, where u(s) = tanh(loc(s)) is the deterministic normalised action, 0 at
-    the prior (TD3+BC, Fujimoto & Gu 2021, with the prior gait as the behaviour; their alpha = 2.5 corresponds to
-    mean|Q| / 2.5). 0: none (the paper's SAC)."""
+    """Behaviour regularisation that holds the learner near the action prior (dimensionless): the actor's loss
+    gains prior_weight * |E[Q(s, pi(s))]| * mean_i u_i(s)^2, where u = tanh(loc) is the deterministic normalised
+    action (0 at the prior). This is TD3+BC (Fujimoto & Gu 2021) with the prior gait as the behaviour; their
+    alpha = 2.5 is prior_weight = 0.4. Scaling by |Q| keeps the pull the same across reward weights and as the
+    critics grow. 0: none (the paper's SAC)."""
 
     def __post_init__(self):
         object.__setattr__(self, "hidden_sizes", tuple(int(h) for h in self.hidden_sizes))

@@ -92,12 +92,16 @@ class SACLearner:
     def policy(self):
         return self.actor
 
-    def prior_loss(self, batch) -> torch.Tensor:
-        """prior_weight * E_s[mean_i u_i(s)^2], u = tanh(loc): the deterministic normalised action's squared
-        distance from the action prior (0 in these coordinates), which pulls the actor back toward the prior gait.
-        The actor module's parameters are the loss's, so the gradient reaches the trained actor."""
+    def prior_loss(self, batch, loss_actor: torch.Tensor, mean_log_prob: torch.Tensor) -> torch.Tensor:
+        """prior_weight * |E[Q]| * E_s[mean_i u_i(s)^2], u = tanh(loc): the deterministic normalised action's squared
+        distance from the action prior (0 in these coordinates), as TD3+BC weighs its behaviour-cloning term.
+
+        E[Q] is read off the actor loss, E[alpha log pi - min Q], so no extra critic pass is needed. The actor
+        module's parameters are the loss's, so the gradient reaches the trained actor.
+        """
+        mean_q = (self.loss.log_alpha.exp() * mean_log_prob - loss_actor).detach()
         loc = self.actor_mlp()(batch[agent_lib.OBSERVATION_KEY]).chunk(2, dim=-1)[0]
-        return self.config.prior_weight * torch.tanh(loc).pow(2).mean()
+        return self.config.prior_weight * mean_q.abs() * torch.tanh(loc).pow(2).mean()
 
     def update(self, batch) -> Dict[str, torch.Tensor]:
         batch = batch.to(self.device)
@@ -107,7 +111,7 @@ class SACLearner:
         else:
             total = out["loss_actor"] + out["loss_qvalue"] + out["loss_alpha"]
             if self.config.prior_weight:
-                out["loss_prior"] = self.prior_loss(batch)
+                out["loss_prior"] = self.prior_loss(batch, out["loss_actor"], -out["entropy"])
                 total = total + out["loss_prior"]
         for opt in self.optimizers.values():
             opt.zero_grad(set_to_none=True)
@@ -181,7 +185,7 @@ class CrossQLearner(SACLearner):
             loss_alpha = self.loss.alpha_loss(log_prob=meta["log_prob"], tensordict=batch)
             total = loss_actor + loss_alpha
             if self.config.prior_weight:
-                loss_prior = self.prior_loss(batch)
+                loss_prior = self.prior_loss(batch, loss_actor, meta["log_prob"].mean())
                 total = total + loss_prior
                 out["loss_prior"] = loss_prior.detach()
             self._step(("actor", "alpha"), total)
