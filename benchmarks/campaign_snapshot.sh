@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Copies what the campaign has finished so far into the work tree, for committing as results arrive: each sweep's
-# results.csv and, of every evaluated trial, evaluation.json, metrics.csv, config.json and policy.pt (no
-# checkpoints or replay buffers).
+# results.csv and, of every evaluated trial, evaluation.json, metrics.csv, config.json, policy.pt and
+# best_policy.pt (no checkpoints or replay buffers).
 #
 #   bash benchmarks/campaign_snapshot.sh $HOME/campaign && git add benchmarks/results/campaign
 set -euo pipefail
@@ -17,6 +17,7 @@ for sweep in "$DIR"/*/; do
     dest="$OUT/$name/trials/$(basename "$trial")"
     mkdir -p "$dest"
     cp "$trial"/{evaluation.json,metrics.csv,config.json,policy.pt} "$dest/"
+    if [ -f "$trial/best_policy.pt" ]; then cp "$trial/best_policy.pt" "$dest/"; fi  # train --keep_best
   done
 done
 echo "snapshot of $DIR in $OUT"
