@@ -55,6 +55,8 @@ CONFIGS: Dict[str, List[str]] = {
     "sac_prior": ["--action_prior", "tuned", *AT_PRIOR],
     "crossq_prior": ["--algo", "crossq", "--action_prior", "tuned", *AT_PRIOR],
     "droq_prior": ["--algo", "droq", "--action_prior", "tuned", *AT_PRIOR],
+    # sac_prior held near the gait by TD3+BC's behaviour term at their strength (alpha 2.5 = prior_weight 0.4).
+    "sac_prior_held": ["--action_prior", "tuned", *AT_PRIOR, "--prior_weight", "0.4"],
     # The first try (benchmarks/results: the untrained policy at the prior, but exploring with std 1 and the actor
     # learning from the first update): its deterministic policy fell within 3 minutes.
     "sac_prior_v1": ["--action_prior", "tuned", "--actor_init_scale", "0.01", "--alpha_init", "0.1"],
