@@ -12,10 +12,15 @@ of docs/results.md (issue 12), from the directories of `python -m laelaps_dmc.sw
 * `--paper DIR`: the paper's SAC on trot and trot_energy (part b); its rows go into the tables beside the variants.
 * `--w_en DIR`: trot_energy over w_en values and seeds (part c): the CoT-speed front (CoT, speed and success
   against w_en; the variants sweep's trot_energy rows join it when they share its algorithm and preset).
-* Every row of every sweep goes into `agents/results.csv`: the sweep's columns plus `campaign` (variants, paper or
-  w_en), `eval_return_trend_last20` and `converged` (below). `--output DIR` (docs/results) gets fig8b_cot.png, w_en_front.png, trot_vs_trot_energy.png (paper Figs.
-  5-7 from a fresh evaluation of the shipped trot and trot_energy agents and the tuned gait on trot_energy) and
-  tables.md, which docs/results.md quotes. The runs table says for each run whether its evaluation return was
+* `--keep_best DIR`: trot_energy with the kept best actor scored (benchmarks/keep_best.sh); a table of its runs.
+* `--held DIR[,DIR...]`: the learner held near the tuned gait (`--prior_weight`, the kept best actor;
+  benchmarks/prior_weight.sh), one or more sweep directories. With `--ship` and `--min_seeds` seeds at the paper's
+  w_en, its median trot_energy run is shipped as `agents/trot_energy/` instead of the variants' (issue 12 asks its
+  target of the shipped trot_energy agent); the agent's README names the learner and its retrain flags.
+* Every row of every sweep goes into `agents/results.csv`: the sweep's columns plus `campaign` (variants, paper, w_en,
+  keep_best or held), `eval_return_trend_last20` and `converged` (below). `--output DIR` (docs/results) gets
+  fig8b_cot.png, w_en_front.png, trot_vs_trot_energy.png (paper Figs. 5-7 from a fresh evaluation of the shipped
+  trot and trot_energy agents and the tuned gait on trot_energy) and tables.md, which docs/results.md quotes. The runs table says for each run whether its evaluation return was
   flat over the last 20 % of its steps (`convergence`), and a last table sets each run's first evaluation against
   its last 20 % (what training changed).
 
@@ -38,7 +43,7 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(HERE)
 sys.path.insert(0, ROOT)
 
-from laelaps_dmc import checkpoints, evaluate, plot_training, statistics, sweep, train  # noqa: E402
+from laelaps_dmc import checkpoints, evaluate, plot_training, rewards, statistics, sweep, train  # noqa: E402
 
 #: The paper's reward variants (section 4, Fig. 8b) in the order of the figure.
 VARIANTS = ("trot", "trot_energy", "trot_mech_energy", "trot_joint_accel")
@@ -46,17 +51,36 @@ VARIANTS = ("trot", "trot_energy", "trot_mech_energy", "trot_joint_accel")
 PAPER_COT = {"trot": 3.01, "trot_energy": 1.89}
 TUNED_GAIT = os.path.join(ROOT, "agents", "tuned_gait", "gait.json")
 CAMPAIGN_COLUMN = "campaign"
+#: The paper's energy weight w_en [m/J] (section 3.2, Table 2): the default of the reward weights.
+PAPER_W_EN = rewards.RewardWeights().w_en
+
+
+#: Train flags of a sweep's --run_kwargs that change what a run learns or which actor it keeps; they name the
+#: run's group and go into the shipped agent's retrain command (the evaluation cadence flags do not).
+LEARNING_FLAGS = ("prior_weight", "keep_best")
+
+
+def sweep_flags(logdir: str) -> Dict:
+    """The LEARNING_FLAGS among the sweep's --run_kwargs (sweep.json), e.g. {"prior_weight": 0.4}."""
+    spec = checkpoints.read_json(os.path.join(logdir, sweep.SWEEP_FILE)) or {}
+    run_kwargs = spec.get("run_kwargs") or {}
+    if isinstance(run_kwargs, str):
+        run_kwargs = json.loads(run_kwargs)
+    return {k: run_kwargs[k] for k in LEARNING_FLAGS if k in run_kwargs}
 
 
 def read_rows(logdir: str, campaign: str) -> List[Dict]:
-    """The evaluated trials of one sweep directory (sweep.collect_rows), each with its campaign label and path."""
+    """The evaluated trials of one sweep directory (sweep.collect_rows), each with its campaign label, path and the
+    sweep's learning flags."""
     if not os.path.isdir(os.path.join(logdir, sweep.TRIALS_DIR)):
         raise FileNotFoundError(f"{logdir} is not a sweep directory (no {sweep.TRIALS_DIR}/ in it)")
     rows = sweep.collect_rows(logdir)
+    flags = sweep_flags(logdir)
     for row in rows:
         row[CAMPAIGN_COLUMN] = campaign
         row["trial_dir"] = os.path.join(logdir, sweep.TRIALS_DIR, row["trial"])
         row["convergence"] = convergence(row["trial_dir"])
+        row["flags"] = flags
     return rows
 
 
@@ -190,7 +214,9 @@ def median_seed(rows: Sequence[Dict]) -> Dict:
 
 
 def group_label(row: Dict) -> str:
-    return f"{row['algo']}" + (f" (preset {row['preset']})" if row.get("preset") else "")
+    extras = ([f"preset {row['preset']}"] if row.get("preset") else []) + \
+        [f"{k} {v}" for k, v in sorted((row.get("flags") or {}).items()) if k == "prior_weight"]
+    return f"{row['algo']}" + (f" ({', '.join(extras)})" if extras else "")
 
 
 # ----------------------------------------------------------------------------------------------------- shipping
@@ -199,7 +225,9 @@ def ship(row: Dict, agents_dir: str) -> str:
     """Copies one trial to agents/<task>/ with its evaluation, curve and README; returns the directory."""
     src, out = row["trial_dir"], os.path.join(agents_dir, row["task"])
     os.makedirs(out, exist_ok=True)
-    for name in ("policy.pt", "config.json", "metrics.csv"):
+    # The actor the final evaluation scored: policy.pt, or best_policy.pt under `sweep --final_policy best`.
+    shutil.copy2(os.path.join(src, row.get("policy") or "policy.pt"), os.path.join(out, "policy.pt"))
+    for name in ("config.json", "metrics.csv"):
         shutil.copy2(os.path.join(src, name), os.path.join(out, name))
     plot_training.plot(out, os.path.join(out, "learning_curve.png"), title=f"{row['task']}, {row['trial']}")
     with open(os.path.join(src, sweep.EVALUATION_FILE)) as f:
@@ -222,11 +250,16 @@ def ship(row: Dict, agents_dir: str) -> str:
 def _agent_readme(row: Dict, data: Dict, command: str) -> str:
     cot = statistics.format_interval({"mean": row["cost_of_transport"], "low": row["cost_of_transport_low"],
                                       "high": row["cost_of_transport_high"]})
+    flags = row.get("flags") or {}
+    kept = row.get("policy") == "best_policy.pt"
+    actor = ("the trial's best_policy.pt, the actor of its lowest-CoT training evaluation that reached every goal "
+             f"(`--keep_best {flags.get('keep_best', 'return')}`, step {_kept_step(row)})" if kept
+             else "the trial's last actor")
     return (f"# {row['task']}: {group_label(row)}, seed {row['seed']}, {row['steps']} agent steps\n\n"
             f"The median seed (by final CoT) of the campaign's `{row['task']}` runs (agents/results.csv, campaign "
             f"`{row[CAMPAIGN_COLUMN]}`); trial `{row['trial']}`, trained for {row['train_seconds'] / 60:.0f} min "
             f"of wall-clock on the 2-core development machine.\n\n"
-            f"* `policy.pt`: the deterministic actor (`laelaps_dmc.load_policy`); `config.json`: every training "
+            f"* `policy.pt`: {actor}, deterministic (`laelaps_dmc.load_policy`); `config.json`: every training "
             f"setting; `metrics.csv`: its training log, drawn in `learning_curve.png`.\n"
             f"* `evaluation.json` / `report.md` / `evaluation.png`: the final evaluation, "
             f"{row['eval_episodes']} deterministic episodes, seeds {row['eval_seeds']}: CoT {cot}, reached the "
@@ -234,7 +267,16 @@ def _agent_readme(row: Dict, data: Dict, command: str) -> str:
             f"with `{command}`.\n"
             f"* Retrain with `python -m laelaps_dmc.train --task {row['task']} --seed {row['seed']} --algo "
             f"{row['algo']}" + (f" --preset {row['preset']}" if row.get("preset") else "")
+            + (f" --task_kwargs '{{\"w_en\": {row['w_en']:g}}}'" if row.get("w_en") is not None else "")
+            + "".join(f" --{k} {v}" for k, v in sorted(flags.items()))
             + f" --total_steps {row['total_steps']}` (the sweep ran the same configuration; see config.json).\n")
+
+
+def _kept_step(row: Dict) -> str:
+    """The training step of the actor in the trial's best_policy.pt ("?" when the file does not say)."""
+    import torch
+    data = torch.load(os.path.join(row["trial_dir"], "best_policy.pt"), map_location="cpu", weights_only=True)
+    return str((data.get("evaluation") or {}).get("step", data.get("step", "?")))
 
 
 # ------------------------------------------------------------------------------------------------------ figures
@@ -378,12 +420,17 @@ def tuned_gait_reference() -> Dict:
 
 
 def report(args) -> int:
-    parts = [(label, d) for label, d in (("variants", args.variants), ("paper", args.paper), ("w_en", args.w_en))
-             if d]
+    parts = [(label, d) for label, d in (("variants", args.variants), ("paper", args.paper), ("w_en", args.w_en),
+                                         ("keep_best", args.keep_best), ("held", args.held)) if d]
     if not parts:
-        raise SystemExit("give at least one of --variants, --paper, --w_en (sweep directories)")
-    rows_by_part = {label: read_rows(d, label) for label, d in parts}
+        raise SystemExit("give at least one of --variants, --paper, --w_en, --keep_best, --held (sweep directories)")
+    # A part may span several sweep directories (comma-separated), e.g. a later seed run as a sweep of its own.
+    rows_by_part = {label: [r for one in d.split(",") for r in read_rows(one, label)] for label, d in parts}
     all_rows = [r for label, _ in parts for r in rows_by_part[label]]
+    # The held learner's trot_energy runs at the paper's w_en, when there are enough seeds, ship in place of the
+    # variants' trot_energy: the issue-12 target is asked of the shipped trot_energy agent.
+    held = [r for r in rows_by_part.get("held", []) if r["task"] == "trot_energy"
+            and abs((PAPER_W_EN if r["w_en"] is None else r["w_en"]) - PAPER_W_EN) < 1e-12]  # None: the default
     os.makedirs(args.output, exist_ok=True)
     write_results_csv(args.results_csv, all_rows)
     tuned = tuned_gait_reference()
@@ -399,6 +446,8 @@ def report(args) -> int:
         if args.ship:
             # A median needs the variant's every seed: a variant still training keeps its last shipped agent.
             ready = {t: rows for t, rows in groups.items() if len(rows) >= args.min_seeds}
+            if len(held) >= args.min_seeds:
+                ready["trot_energy"] = held
             medians = {t: median_seed(rows) for t, rows in ready.items()}
             shipped = {t: ship(row, args.agents_dir) for t, row in medians.items()}
             sections.append("Shipped (median seed by CoT): " + (", ".join(
@@ -421,6 +470,12 @@ def report(args) -> int:
                                 + evaluate.markdown_table(results) + "\n\n![Figs. 5-7](trot_vs_trot_energy.png)\n")
     if "paper" in rows_by_part:
         sections.append("## The paper's SAC\n\n" + runs_table(rows_by_part["paper"]) + "\n")
+    if "keep_best" in rows_by_part:
+        sections.append("## The kept best actor (`--keep_best cost_of_transport`, scored on the unseen episodes)\n\n"
+                        + runs_table(rows_by_part["keep_best"]) + "\n")
+    if "held" in rows_by_part:
+        sections.append("## Held near the prior (`--prior_weight`), the kept best actor\n\n"
+                        + runs_table(rows_by_part["held"]) + "\n")
     if "w_en" in rows_by_part:
         front = [r for r in rows_by_part["w_en"] if r["task"] == "trot_energy" and r["w_en"] is not None]
         algos = {(r["algo"], r["preset"]) for r in front}
@@ -450,6 +505,10 @@ def parse(argv=None):
     parser.add_argument("--variants", help="sweep directory of the four reward variants over seeds (part a)")
     parser.add_argument("--paper", help="sweep directory of the paper's SAC on trot and trot_energy (part b)")
     parser.add_argument("--w_en", help="sweep directory of trot_energy over w_en (part c)")
+    parser.add_argument("--keep_best", help="sweep directory of benchmarks/keep_best.sh (the kept best actor)")
+    parser.add_argument("--held", help="sweep directories (comma-separated) of benchmarks/prior_weight.sh: the "
+                        "learner held near the prior; with --ship its trot_energy median at the paper's w_en (given "
+                        "--min_seeds seeds) is shipped as agents/trot_energy/")
     parser.add_argument("--ship", action="store_true", help="copy each variant's median seed to agents/<task>/")
     parser.add_argument("--min_seeds", type=int, default=3,
                         help="ship a variant only once it has this many finished seeds (issue 12 asks for 3)")

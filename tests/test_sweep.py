@@ -246,3 +246,18 @@ def test_final_policy_best_scores_best_policy_without_training_again(swept, tmp_
             assert row["cost_of_transport"] == before[row["trial"]]["cost_of_transport"]
     proc, _ = _sweep("--logdir", copy, "--resume")  # sweep.json now says best: nothing to do
     assert f"{n} trials, {n} already evaluated, 0 to run" in proc.stdout, proc.stdout[-2000:]
+    # Shipped as the held learner's trot_energy agent, the agent's policy.pt is the actor that was scored.
+    sys.path.insert(0, os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "benchmarks"))
+    import campaign_report
+    agents = tmp_path / "agents"
+    args = campaign_report.parse(["--variants", copy, "--held", copy, "--ship", "--min_seeds", str(n),
+                                  "--agents_dir", str(agents), "--results_csv", str(tmp_path / "results.csv"),
+                                  "--output", str(tmp_path / "results"), "--episodes", "1"])
+    assert campaign_report.report(args) == 0
+    shipped = json.load(open(agents / "trot_energy" / "config.json"))
+    trial = _trial(copy, f"trot_energy_sac_seed{shipped['seed']}_wen0.0003")
+    assert (agents / "trot_energy" / "policy.pt").read_bytes() == open(os.path.join(trial, "best_policy.pt"),
+                                                                        "rb").read()
+    readme = (agents / "trot_energy" / "README.md").read_text()
+    assert "campaign `held`" in readme and "best_policy.pt" in readme
+    assert "Held near the prior" in (tmp_path / "results" / "tables.md").read_text()
