@@ -265,11 +265,28 @@ def _agent_readme(row: Dict, data: Dict, command: str) -> str:
             f"{row['eval_episodes']} deterministic episodes, seeds {row['eval_seeds']}: CoT {cot}, reached the "
             f"goal in {100 * row['success']:.0f} % of them, max |yaw| {row['max_abs_yaw']:.3f} rad. Reproduce "
             f"with `{command}`.\n"
-            f"* Retrain with `python -m laelaps_dmc.train --task {row['task']} --seed {row['seed']} --algo "
-            f"{row['algo']}" + (f" --preset {row['preset']}" if row.get("preset") else "")
-            + (f" --task_kwargs '{{\"w_en\": {row['w_en']:g}}}'" if row.get("w_en") is not None else "")
-            + "".join(f" --{k} {v}" for k, v in sorted(flags.items()))
-            + f" --total_steps {row['total_steps']}` (the sweep ran the same configuration; see config.json).\n")
+            f"* Retrain with `{retrain_command(row)}` (the sweep ran the same configuration; see config.json).\n")
+
+
+def retrain_command(row: Dict) -> str:
+    """The train command of the row's run: its task, seed, algo, preset, w_en and sweep flags, plus every learner
+    field in which the trial's config.json differs from what those give (a preset redefined since the run)."""
+    from absl import flags as absl_flags
+    from laelaps_dmc import config as config_lib
+    argv = [f"--task={row['task']}", f"--seed={row['seed']}", f"--algo={row['algo']}"]
+    argv += [f"--preset={row['preset']}"] if row.get("preset") else []
+    argv += [f"--task_kwargs={json.dumps({'w_en': row['w_en']})}"] if row.get("w_en") is not None else []
+    argv += [f"--{k}={v}" for k, v in sorted((row.get("flags") or {}).items())]
+    argv += [f"--total_steps={row['total_steps']}"]
+    fv = absl_flags.FlagValues()
+    train.define_flags(fv)
+    fv(["train", *argv])
+    requested = train.config_from_flags(fv)[0]
+    saved = config_lib.load_run_config(checkpoints.read_json(os.path.join(row["trial_dir"], "config.json")))
+    for field, value, _ in config_lib.differences(saved, requested, config_lib.LEARNER_FIELDS):
+        argv.append(f"--{field}={','.join(map(str, value)) if isinstance(value, list) else value}")
+    quote = lambda a: a.replace("=", " ", 1) if "{" not in a else a.split("=", 1)[0] + f" '{a.split('=', 1)[1]}'"  # noqa: E731
+    return "python -m laelaps_dmc.train " + " ".join(quote(a) for a in argv)
 
 
 def _kept_step(row: Dict) -> str:

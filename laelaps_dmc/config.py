@@ -377,13 +377,15 @@ class RunConfig:
 
 #: Named configurations: defaults for the fields a command line does not give (the explicit flags still win).
 #: "paper": SAC with the paper's settings (the dataclass defaults).
-#: "sample_efficient": the winner of benchmarks/sample_efficiency.py (its `sac_prior`; BUILD_NOTES.md, "Sample
+#: "sample_efficient": the winner of benchmarks/sample_efficiency.py (its `sac_prior_held`; BUILD_NOTES.md, "Sample
 #: efficiency"): the paper's SAC whose untrained policy acts the tuned gait (agents/tuned_gait) and explores near it,
-#: with 2000 critic-only updates first and a lower initial entropy coefficient.
+#: with 2000 critic-only updates first, a lower initial entropy coefficient, and TD3+BC's term holding it near the
+#: gait (prior_weight 0.4). Issue 12's campaign ran it before prior_weight was part of it (prior_weight 0): those
+#: runs' config.json files say so, and their agents' READMEs give the flag.
 PRESETS: Dict[str, Dict[str, Any]] = {
     "paper": {},
     "sample_efficient": {"algo": "sac", "action_prior": "tuned", "actor_init_scale": 0.01, "actor_init_std": 0.1,
-                         "actor_warmup_updates": 2000, "alpha_init": 0.1},
+                         "actor_warmup_updates": 2000, "alpha_init": 0.1, "prior_weight": 0.4},
 }
 
 LEARNER_FIELDS = tuple(f.name for f in dataclasses.fields(LearnerConfig))

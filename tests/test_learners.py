@@ -232,7 +232,7 @@ def test_the_sample_efficient_preset_is_the_benchmarked_configuration():
         return train.config_from_flags(fv)[0]
 
     preset = config("--preset", "sample_efficient")
-    assert preset.learner == config(*sample_efficiency.CONFIGS["sac_prior"]).learner
+    assert preset.learner == config(*sample_efficiency.CONFIGS["sac_prior_held"]).learner
     assert preset.learner.action_prior == "tuned" and preset.learner.actor_warmup_updates > 0
     assert config("--preset", "sample_efficient", "--alpha_init", "0.5").learner.alpha_init == 0.5  # flags win
     assert config("--preset", "paper").learner == config().learner

@@ -255,9 +255,9 @@ def test_final_policy_best_scores_best_policy_without_training_again(swept, tmp_
                                   "--output", str(tmp_path / "results"), "--episodes", "1"])
     assert campaign_report.report(args) == 0
     shipped = json.load(open(agents / "trot_energy" / "config.json"))
-    trial = _trial(copy, f"trot_energy_sac_seed{shipped['seed']}_wen0.0003")
-    assert (agents / "trot_energy" / "policy.pt").read_bytes() == open(os.path.join(trial, "best_policy.pt"),
-                                                                        "rb").read()
+    row = next(r for r in _results(copy) if r["seed"] == str(shipped["seed"]))
+    scored = os.path.join(_trial(copy, row["trial"]), row["policy"])  # seeds the resume above left out: policy.pt
+    assert (agents / "trot_energy" / "policy.pt").read_bytes() == open(scored, "rb").read()
     readme = (agents / "trot_energy" / "README.md").read_text()
-    assert "campaign `held`" in readme and "best_policy.pt" in readme
+    assert "campaign `held`" in readme and ("best_policy.pt" in readme) == (row["policy"] == "best_policy.pt")
     assert "Held near the prior" in (tmp_path / "results" / "tables.md").read_text()
