@@ -15,7 +15,8 @@ set -uo pipefail
 DIR=${1:?usage: bash benchmarks/campaign.sh DIR  (a directory outside the work tree)}
 PRESET=${PRESET:-sample_efficient}
 STEPS=${STEPS:-20000}
-RUN='{"eval_every": 1000, "eval_episodes": 5}'
+# prior_weight 0: the campaign ran sample_efficient before the preset gained the prior term (BUILD_NOTES.md).
+RUN='{"eval_every": 1000, "eval_episodes": 5, "prior_weight": 0}'
 cd "$(dirname "$0")/.."
 export MUJOCO_GL=${MUJOCO_GL:-egl}
 

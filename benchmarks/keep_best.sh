@@ -12,7 +12,8 @@
 set -uo pipefail
 DIR=${1:?usage: bash benchmarks/keep_best.sh DIR  (the campaign directory, outside the work tree)}
 STEPS=${STEPS:-20000}
-RUN='{"eval_every": 1000, "eval_episodes": 5, "keep_best": "cost_of_transport"}'
+# prior_weight 0: the campaign's settings, from before the preset gained the prior term (BUILD_NOTES.md).
+RUN='{"eval_every": 1000, "eval_episodes": 5, "keep_best": "cost_of_transport", "prior_weight": 0}'
 cd "$(dirname "$0")/.."
 export MUJOCO_GL=${MUJOCO_GL:-egl}
 D="$DIR/keep_best"
