@@ -11,14 +11,16 @@
     if __name__ == "__main__":
         cli.run(main)
 
-(or, with `define_flags(fv)` and `run(f)` in the tool, `cli.run_tool(define_flags, run)`).
+(or, with `define_flags(fv)` and `run(f)` in the tool, `cli.run_tool(define_flags, run)`). An output file flag
+goes through `output_file`, which creates its missing parent directories (every tool that writes a file does so).
 
 What `run` adds to `absl.app.run`:
   * `--help` prints the tool's flags and exits 0 (absl exits 1);
   * a `FlagError`, `ValueError` or `FileNotFoundError` from `main` prints one line,
     `python -m laelaps_dmc.<tool>: error: <message>`, to stderr and exits 2 (no traceback): the message names the
     bad value and what is allowed;
-  * an integer returned by `main` is the exit status.
+  * an integer returned by `main` is the exit status;
+  * a `versions.VersionMismatchWarning` prints as one line too, `python -m laelaps_dmc.<tool>: warning: <message>`.
 """
 
 from __future__ import annotations
@@ -26,6 +28,7 @@ from __future__ import annotations
 import json
 import os
 import sys
+import warnings
 from typing import Any, Callable, Dict, Optional, Sequence
 
 from absl import app, flags
@@ -81,6 +84,20 @@ def int_list(flag: str, values: Sequence[str], minimum: int = 1) -> list:
     return out
 
 
+def output_file(flag: str, path: str) -> str:
+    """`path` of an output-file flag with its missing parent directories created: the one convention of every tool
+    that writes a file. FlagError, naming the flag, when `path` is a directory or a parent cannot be made (a file
+    in the way, no permission)."""
+    path = os.fspath(path)
+    check(not os.path.isdir(path), flag, path, "a file name, not a directory")
+    parent = os.path.dirname(os.path.abspath(path))
+    try:
+        os.makedirs(parent, exist_ok=True)
+    except OSError as e:
+        raise FlagError(f"--{flag}={path!r}: cannot create its directory {parent} ({e.strerror})") from None
+    return path
+
+
 def _print_help_and_exit() -> None:
     main_module = sys.modules.get("__main__")
     doc = (getattr(main_module, "__doc__", None) or "").strip()
@@ -117,9 +134,24 @@ def run_tool(define_flags: Callable, run_flags: Callable, positional: int = 0) -
     run(main)
 
 
+def _one_line_warnings(prog: str) -> None:
+    """The version warning as one line in the errors' style; every other warning keeps Python's format (file, line
+    and source line), which says where a library's deprecation comes from."""
+    from laelaps_dmc.versions import VersionMismatchWarning
+    python_format = warnings.formatwarning
+
+    def formatwarning(message, category, filename, lineno, line=None):
+        if issubclass(category, VersionMismatchWarning):
+            return f"{prog}: warning: {message}\n"
+        return python_format(message, category, filename, lineno, line)
+
+    warnings.formatwarning = formatwarning
+
+
 def run(main: Callable[[list], Optional[int]], argv: Optional[Sequence[str]] = None) -> None:
     """`absl.app.run(main)` with `--help` exiting 0 and errors as one line with exit status 2."""
     argv = list(sys.argv if argv is None else argv)
+    _one_line_warnings(tool_name(argv[0]))
     if any(a in ("--help", "-h", "--helpshort", "-?", "--helpfull") for a in argv[1:]):
         _print_help_and_exit()
 

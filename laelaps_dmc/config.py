@@ -28,6 +28,16 @@ BACKENDS = ("mujoco", "mjx")
 KEEP_BEST = ("return", "cost_of_transport", "none")
 #: Version of the config.json layout (1: the flat dict written before the typed configurations).
 CONFIG_VERSION = 2
+#: Environment steps per collector batch with one worker / one robot (RunConfig.frames_per_batch).
+FRAMES_PER_BATCH = 10
+
+
+def default_frames_per_batch(backend: str, num_workers: int, num_envs: int) -> int:
+    """frames_per_batch when none is given: the smallest multiple of num_workers (backend mujoco) or of num_envs
+    (backend mjx) that is >= FRAMES_PER_BATCH, so 10 for one worker or robot, 12 for 4, 64 for 64."""
+    group = int(num_envs) if backend == "mjx" else int(num_workers)
+    group = max(group, 1)  # a bad count is RunConfig's error to report, not a division by zero here
+    return -(-FRAMES_PER_BATCH // group) * group
 
 
 def _finite_positive(owner: str, name: str, value) -> None:
@@ -85,6 +95,13 @@ class TaskConfig:
     """Adds the gait phase t mod T_step / T_step to the observations (off in the paper)."""
     init_yaw_noise: float = 0.02
     """Half-width of the uniform initial yaw [rad]."""
+    init_perturbation: float = 0.0
+    """Standard deviation of a small Gaussian perturbation of the initial state: the trunk height [m] and the yaw
+    [rad] (0: off, the paper's start). The evaluation protocol uses it to sample the chaotic branches that a
+    last-bit difference between machines would pick (`laelaps_dmc.evaluate`, "replicates")."""
+    init_perturbation_seed: int = 0
+    """Seed of the perturbation's own random stream, apart from the episode's seed, so that replicates of one seed
+    keep its initial yaw and goal and differ only by the perturbation."""
     fall_height: float = 0.30
     """The episode fails when the trunk is lower than this above the local ground [m]."""
     fall_angle: float = 0.6
@@ -108,6 +125,14 @@ class TaskConfig:
         if not isinstance(self.init_yaw_noise, (int, float)) or not math.isfinite(self.init_yaw_noise) \
                 or self.init_yaw_noise < 0:
             raise ValueError(f"TaskConfig.init_yaw_noise={self.init_yaw_noise!r} must be a finite angle >= 0 rad")
+        if not isinstance(self.init_perturbation, (int, float)) or not math.isfinite(self.init_perturbation) \
+                or not 0 <= self.init_perturbation <= 1e-3:
+            raise ValueError(f"TaskConfig.init_perturbation={self.init_perturbation!r} must be a finite standard "
+                             "deviation in [0, 1e-3] (m and rad): a perturbation, not a new start")
+        if isinstance(self.init_perturbation_seed, bool) or not isinstance(self.init_perturbation_seed, int) \
+                or self.init_perturbation_seed < 0:
+            raise ValueError(f"TaskConfig.init_perturbation_seed={self.init_perturbation_seed!r} must be an "
+                             "integer >= 0")
         if isinstance(self.history, bool) or int(self.history) != self.history or self.history < 1:
             raise ValueError(f"TaskConfig.history={self.history!r} must be a positive integer number of frames")
         object.__setattr__(self, "kp", _pair("kp", self.kp))
@@ -279,8 +304,9 @@ class RunConfig:
     """Output directory (default runs/<task>_<algo>_seed<seed>)."""
     num_workers: int = 1
     """Environment processes feeding the one learner (> 1: MultiSyncCollector)."""
-    frames_per_batch: int = 10
-    """Environment steps per collector batch; its gradient steps follow it. A multiple of num_workers."""
+    frames_per_batch: int = FRAMES_PER_BATCH
+    """Environment steps per collector batch; its gradient steps follow it. A multiple of num_workers (of num_envs
+    with backend mjx); when the flag is not given, the smallest such multiple >= 10 (10 for one worker or robot)."""
     backend: str = "mujoco"
     """Physics of the training environments: mujoco (C MuJoCo, num_workers processes) or mjx (one batched MJX
     program of num_envs robots on JAX's default device, `laelaps_dmc.mjx`; the paper's four level-ground tasks;

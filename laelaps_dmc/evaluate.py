@@ -44,18 +44,25 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 import numpy as np  # noqa: E402
 from absl import flags  # noqa: E402
 
-from laelaps_dmc import cli, metrics, statistics, suite  # noqa: E402
+from laelaps_dmc import cli, metrics, statistics, suite, versions  # noqa: E402
 from laelaps_dmc import policy as policy_lib  # noqa: E402
 from laelaps_dmc.robot import LEGS, quat_to_rpy  # noqa: E402
 from laelaps_dmc.rollout import rollout  # noqa: E402
 
+#: The protocol of every published number (README, agents/, docs/results.md): 20 seeds x 3 perturbed replicates.
+#: Why (BUILD_NOTES, "Numbers that reproduce on another machine"): one episode's outcome depends on last-bit
+#: differences between CPUs, so a published interval must already span the branches another machine may take.
+PUBLISHED = {"episodes": 20, "seed": 100, "replicates": 3, "perturbation": 1e-6}
 #: Per-episode metrics that get a mean and an interval (success / fallen: the rates).
 SUMMARY_KEYS = metrics.EPISODE_KEYS
 CONVENTIONS = {
     "cost_of_transport": "E_tot / (m g distance); null where the robot did not move forward (distance <= 0 m), "
                          "where the CoT is undefined; CoT means and intervals skip those episodes",
     "summary": "mean over the episodes; 'episodes' counts the episodes the mean covers",
-    "ci95": "95 % percentile-bootstrap interval of the mean over the episodes (seeded, deterministic)",
+    "ci95": "95 % percentile-bootstrap interval of the mean (seeded, deterministic); with replicates, a cluster "
+            "bootstrap that resamples whole seeds",
+    "replicates": "each seed is run this many times, from initial states perturbed by N(0, perturbation^2) in the "
+                  "trunk height [m] and yaw [rad]: the chaotic branches a last-bit difference between machines picks",
     "success": "the episode reached the task's goal distance; its mean is the success rate",
     "fallen": "the episode ended in a fall or off the track; its mean is the fall rate",
     "units": "SI: m, m/s, J, rad; CoT and return dimensionless",
@@ -84,25 +91,69 @@ def episode_trace(env, result) -> Dict:
     }
 
 
-def run_episode(task: str, policy_spec, seed: int, task_kwargs: Optional[dict] = None) -> Dict:
-    """One deterministic episode of `task` with seed `seed`, run to its end: the episode record and its trace."""
-    env = suite.load("laelaps", task, task_kwargs={"random": int(seed), **(task_kwargs or {})})
+def perturbation_seed(seed: int, replicate: int) -> int:
+    """The seed of replicate `replicate` of episode seed `seed`'s initial-state perturbation (a distinct stream each)."""
+    return int(np.random.SeedSequence([int(seed), int(replicate)]).generate_state(1)[0])
+
+
+def run_episode(task: str, policy_spec, seed: int, task_kwargs: Optional[dict] = None, replicate: int = 0,
+                perturbation: float = 0.0) -> Dict:
+    """One deterministic episode of `task` with seed `seed`, run to its end: the episode record and its trace.
+
+    With `perturbation` > 0 the initial trunk height [m] and yaw [rad] get a N(0, perturbation^2) offset drawn from
+    the stream `perturbation_seed(seed, replicate)`; the seed's initial yaw and goal stay the same.
+    """
+    kwargs = {"random": int(seed), **(task_kwargs or {})}
+    if perturbation:
+        kwargs.update(init_perturbation=float(perturbation),
+                      init_perturbation_seed=perturbation_seed(seed, replicate))
+    env = suite.load("laelaps", task, task_kwargs=kwargs)
     policy = policy_lib.make_policy(policy_spec, env, seed=int(seed))
     result = rollout(env, policy, seconds=None)
     record = metrics.episode_record(env.task.metrics, float(np.sum(result.rewards)), len(result.rewards))
-    return {"seed": int(seed), **record, "trace": episode_trace(env, result)}
+    return {"seed": int(seed), "replicate": int(replicate), **record, "trace": episode_trace(env, result)}
+
+
+def _quiet_worker():
+    """Workers load the policy again: the main process has already said a version mismatch once."""
+    import warnings
+    warnings.simplefilter("ignore", versions.VersionMismatchWarning)
+
+
+def version_note(policy_spec) -> Optional[str]:
+    """The one-line version mismatch of a policy.pt spec (None: none, or not a policy file)."""
+    spec = str(policy_spec)
+    if spec in policy_lib.NAMED_POLICIES or spec.startswith(policy_lib.CONSTANT_PREFIX):
+        return None
+    return versions.version_mismatch(getattr(policy_lib.load_policy(spec), "versions", None), spec)
 
 
 def _run_episode_job(job):
     return run_episode(*job)
 
 
-def run_episodes(jobs: List[tuple], num_workers: int = 1) -> List[Dict]:
-    """`run_episode(*job)` for every job, in order; `num_workers` > 1 uses that many spawned processes."""
-    if num_workers <= 1 or len(jobs) <= 1:
-        return [_run_episode_job(job) for job in jobs]
-    with multiprocessing.get_context("spawn").Pool(min(num_workers, len(jobs))) as pool:
-        return pool.map(_run_episode_job, jobs, chunksize=1)
+def run_episodes(jobs: List[tuple], num_workers: int = 1, progress: bool = False, label: str = "") -> List[Dict]:
+    """`run_episode(*job)` for every job, in order; `num_workers` > 1 uses that many spawned processes.
+
+    `progress` draws a bar over the episodes (tqdm, on stderr)."""
+    from tqdm import tqdm
+
+    bar = tqdm(total=len(jobs), desc=label or "episodes", unit="episode", disable=not progress, leave=False)
+    try:
+        if num_workers <= 1 or len(jobs) <= 1:
+            out = []
+            for job in jobs:
+                out.append(_run_episode_job(job))
+                bar.update()
+            return out
+        with multiprocessing.get_context("spawn").Pool(min(num_workers, len(jobs)), _quiet_worker) as pool:
+            out = []
+            for result in pool.imap(_run_episode_job, jobs, chunksize=1):  # in job order
+                out.append(result)
+                bar.update()
+            return out
+    finally:
+        bar.close()
 
 
 # ----------------------------------------------------------------------------------------------------- summary
@@ -112,11 +163,17 @@ def summarise(episodes: List[Dict], confidence: float = 0.95, resamples: int = s
               seed: int = 0) -> tuple:
     """(summary, ci) over the episode records: per metric the mean and episode count, and the bootstrap interval.
 
-    Undefined values (a None CoT) are left out of that metric's mean and interval.
+    Episodes that share a seed (replicates) are one cluster of the bootstrap (`statistics.clustered_mean_interval`);
+    with one episode per seed this is the percentile bootstrap over the episodes. Undefined values (a None CoT) are
+    left out of that metric's mean and interval.
     """
+    by_seed: Dict[int, List[Dict]] = {}
+    for e in episodes:
+        by_seed.setdefault(e.get("seed", len(by_seed)), []).append(e)
     summary, ci = {}, {}
     for key in SUMMARY_KEYS:
-        stats = statistics.mean_interval([e[key] for e in episodes], confidence, resamples, seed)
+        stats = statistics.clustered_mean_interval([[e[key] for e in group] for group in by_seed.values()],
+                                                   confidence, resamples, seed)
         summary[key] = {"mean": stats["mean"], "episodes": stats["n"]}
         ci[key] = {"low": stats["low"], "high": stats["high"]}
     return summary, ci
@@ -165,14 +222,26 @@ def policy_labels(specs: Sequence[str]) -> List[str]:
 
 def evaluate(task: str, policy_spec, episodes: int = 10, seed: int = 100, task_kwargs: Optional[dict] = None,
              num_workers: int = 1, resamples: int = statistics.DEFAULT_RESAMPLES, bootstrap_seed: int = 0,
-             label: Optional[str] = None) -> Dict:
-    """Evaluates one policy over `episodes` seeded episodes (seeds seed, seed + 1, ...): one report entry."""
-    if int(episodes) != episodes or episodes < 1:
-        raise ValueError(f"episodes={episodes!r} must be an integer >= 1")
+             label: Optional[str] = None, replicates: int = 1, perturbation: float = 0.0,
+             progress: bool = False) -> Dict:
+    """Evaluates one policy over `episodes` seeds (seed, seed + 1, ...), each run `replicates` times: one report entry.
+
+    `replicates` > 1 needs `perturbation` > 0 (identical replicates would be one episode counted several times).
+    """
+    for name, value in (("episodes", episodes), ("replicates", replicates)):
+        if isinstance(value, bool) or int(value) != value or value < 1:
+            raise ValueError(f"{name}={value!r} must be an integer >= 1")
+    if not (isinstance(perturbation, (int, float)) and 0.0 <= perturbation <= 1e-3):
+        raise ValueError(f"perturbation={perturbation!r} must be a standard deviation in [0, 1e-3] (m and rad)")
+    if replicates > 1 and not perturbation:
+        raise ValueError(f"replicates={replicates} needs perturbation > 0: unperturbed replicates are the same episode")
     seeds = list(range(int(seed), int(seed) + int(episodes)))
-    runs = run_episodes([(task, policy_spec, s, task_kwargs) for s in seeds], num_workers)
+    jobs = [(task, policy_spec, s, task_kwargs, r, perturbation) for s in seeds for r in range(int(replicates))]
+    runs = run_episodes(jobs, num_workers, progress=progress, label=label or str(policy_spec))
     summary, ci = summarise(runs, 0.95, resamples, bootstrap_seed)
     return {"label": label or str(policy_spec), "policy": str(policy_spec), "task": task, "seeds": seeds,
+            "replicates": int(replicates), "perturbation": float(perturbation),
+            "versions": versions.physics_versions(), "version_mismatch": version_note(policy_spec),
             "episodes": runs, "summary": summary, "ci95": ci, "conventions": CONVENTIONS}
 
 
@@ -188,6 +257,7 @@ def plot(results: List[Dict], path: str, action_low=None, action_high=None):
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    import matplotlib.ticker  # noqa: F401  (MaxNLocator for the ellipse-centre panel)
 
     fig, axes = plt.subplots(2, 3, figsize=(15, 8.5))
     (ax_en, ax_xy, ax_yaw), (ax_c, ax_a, ax_cot) = axes
@@ -212,6 +282,8 @@ def plot(results: List[Dict], path: str, action_low=None, action_high=None):
     if action_low is not None:
         lo, hi = np.asarray(action_low)[:12].reshape(4, 3)[0], np.asarray(action_high)[:12].reshape(4, 3)[0]
         ax_c.add_patch(plt.Rectangle((lo[0], lo[1]), hi[0] - lo[0], hi[1] - lo[1], fill=False, color="k"))
+    # x0 spans a few millimetres at -0.1 m: few ticks, so their long labels do not run into each other
+    ax_c.xaxis.set_major_locator(matplotlib.ticker.MaxNLocator(nbins=4))
     _plot_cot(ax_cot, results, colours)
     for ax, title, xl, yl in ((ax_en, "energy per agent step, first episode (Fig. 5)", "time [s]", "energy [J]"),
                               (ax_xy, "CoM trajectory, top view, all episodes (Fig. 6a)", "x [m]", "y [m]"),
@@ -269,11 +341,20 @@ def markdown_table(results: List[Dict]) -> str:
     return "\n".join(rows)
 
 
+def protocol_text(result: Dict) -> str:
+    """One sentence: the seeds, the replicates and the interval of a report entry."""
+    seeds, k = result["seeds"], int(result.get("replicates", 1))
+    if k == 1:
+        return (f"{len(seeds)} deterministic episodes per policy, seeds {seeds[0]}-{seeds[-1]}. Each cell: the mean "
+                "over the episodes [95 % percentile-bootstrap interval of the mean].")
+    return (f"{len(seeds) * k} episodes per policy: seeds {seeds[0]}-{seeds[-1]}, each from {k} initial states "
+            f"perturbed by N(0, ({result['perturbation']:g})^2) in trunk height [m] and yaw [rad]. Each cell: the mean "
+            "over the episodes [95 % cluster-bootstrap interval of the mean, resampling seeds].")
+
+
 def report_markdown(results: List[Dict], task: str, command: str) -> str:
-    seeds = results[0]["seeds"]
     return (f"# Evaluation on `{task}`\n\nReproduce with `{command}`.\n\n"
-            f"{len(seeds)} deterministic episodes per policy, seeds {seeds[0]}-{seeds[-1]}. Each cell: the mean over "
-            "the episodes [95 % percentile-bootstrap interval of the mean]. CoT is undefined (null in report.json) "
+            f"{protocol_text(results[0])} CoT is undefined (null in report.json) "
             "for an episode in which the robot did not move forward; the CoT column says in brackets how many "
             f"episodes its mean covers.\n\n{markdown_table(results)}\n\n![evaluation](evaluation.png)\n")
 
@@ -286,8 +367,14 @@ def define_flags(fv: flags.FlagValues = flags.FLAGS) -> None:
     flags.DEFINE_string("task", "trot_energy", "task name (laelaps_dmc.suite)", flag_values=fv)
     flags.DEFINE_list("policy", ["nominal"], "policies: nominal, random, constant:PATH.json or policy.pt paths",
                       flag_values=fv)
-    flags.DEFINE_integer("episodes", 10, "seeded episodes per policy", flag_values=fv)
+    flags.DEFINE_integer("episodes", PUBLISHED["episodes"], "seeds per policy (seed, seed + 1, ...)", flag_values=fv)
     flags.DEFINE_integer("seed", 100, "seed of the first episode (episodes use seed, seed + 1, ...)", flag_values=fv)
+    flags.DEFINE_integer("replicates", PUBLISHED["replicates"], "runs of each seed from perturbed initial states "
+                         "(1: the seed's exact start only)", flag_values=fv)
+    flags.DEFINE_float("perturbation", PUBLISHED["perturbation"], "standard deviation of the initial trunk height [m] "
+                       "and yaw [rad] perturbation of the replicates (0 with --replicates 1: none)", flag_values=fv)
+    flags.DEFINE_boolean("progress", True, "a progress bar over the episodes on stderr (--noprogress: none)",
+                         flag_values=fv)
     flags.DEFINE_integer("num_workers", 1, "processes that run episodes in parallel (results equal the serial ones)",
                          flag_values=fv)
     flags.DEFINE_string("output_dir", None, "write report.md, report.json and evaluation.png here", flag_values=fv)
@@ -306,6 +393,10 @@ def check_flags(f) -> tuple:
     tasks = suite.TASKS_BY_DOMAIN[suite.DOMAIN]
     cli.check(f.task in tasks, "task", f.task, f"one of {list(tasks)}")
     cli.check(f.episodes >= 1, "episodes", f.episodes, "an integer >= 1")
+    cli.check(f.replicates >= 1, "replicates", f.replicates, "an integer >= 1")
+    cli.check(0.0 <= f.perturbation <= 1e-3, "perturbation", f.perturbation, "a standard deviation in [0, 1e-3]")
+    cli.check(f.replicates == 1 or f.perturbation > 0, "perturbation", f.perturbation,
+              f"> 0 with --replicates {f.replicates} (unperturbed replicates are the same episode)")
     cli.check(f.num_workers >= 1, "num_workers", f.num_workers, "an integer >= 1")
     cli.check(f.bootstrap_resamples >= 1, "bootstrap_resamples", f.bootstrap_resamples, "an integer >= 1")
     cli.check(f.output_dir is None or not os.path.isfile(f.output_dir), "output_dir", f.output_dir,
@@ -334,7 +425,9 @@ def run(f) -> int:
     """The tool on parsed flag values `f`."""
     specs, labels, task_kwargs, env = check_flags(f)
     results = [evaluate(f.task, s, f.episodes, f.seed, task_kwargs, f.num_workers, f.bootstrap_resamples,
-                        f.bootstrap_seed, label=l) for s, l in zip(specs, labels)]
+                        f.bootstrap_seed, label=l, replicates=f.replicates,
+                        perturbation=f.perturbation if f.replicates > 1 else 0.0, progress=f.progress)
+               for s, l in zip(specs, labels)]
     print(markdown_table(results))
     if f.output_dir:
         os.makedirs(f.output_dir, exist_ok=True)

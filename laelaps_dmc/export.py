@@ -1,6 +1,7 @@
 r"""Exports a trained policy (`policy.pt`) to ONNX for the robot's computer: `python -m laelaps_dmc.export`.
 
     python -m laelaps_dmc.export agents/trot_energy/policy.pt --output policy.onnx
+    python -m laelaps_dmc.export agents/trot_energy/policy.pt          # writes ./policy.onnx (the name is printed)
 
 The ONNX graph is the deterministic policy of `laelaps_dmc.load_policy`, end to end:
 
@@ -135,13 +136,18 @@ def metadata(policy: Policy) -> dict:
     }
 
 
+def default_output(policy_path) -> str:
+    """`./<policy file's stem>.onnx`: in the current directory, not beside the policy (which may be the repository's
+    agents/)."""
+    return os.path.join(os.curdir, os.path.splitext(os.path.basename(os.fspath(policy_path)))[0] + ".onnx")
+
+
 def export(policy_path, output: str) -> Policy:
-    """Writes the ONNX file of `policy_path` to `output`; returns the loaded Policy. Raises FileNotFoundError /
-    ValueError (bad policy file, missing output directory)."""
+    """Writes the ONNX file of `policy_path` to `output`, creating its missing directories; returns the loaded
+    Policy. Raises FileNotFoundError / ValueError (bad policy file; an output that is a directory or under a
+    file)."""
     policy = load_policy(policy_path)
-    folder = os.path.dirname(os.path.abspath(output))
-    if not os.path.isdir(folder):
-        raise FileNotFoundError(f"--output {output}: directory {folder} does not exist")
+    cli.output_file("output", output)
     onnx = _import_onnx()
     onnx.save_model(build_model(policy), output)
     return policy
@@ -184,7 +190,8 @@ def check(onnx_path: str, policy: Policy, samples: int, tolerance: float, seed: 
 
 def define_flags(fv: flags.FlagValues = flags.FLAGS) -> None:
     """Defines the tool's flags on `fv` (the global FLAGS when run as a module)."""
-    flags.DEFINE_string("output", None, "ONNX file to write (default: the policy file with .onnx)", flag_values=fv)
+    flags.DEFINE_string("output", None, "ONNX file to write, its missing directories created (default: "
+                        "./<policy file's stem>.onnx in the current directory)", flag_values=fv)
     flags.DEFINE_integer("check_samples", 1000, "random observations on which onnxruntime is compared with "
                          "load_policy after writing (0: no check)", flag_values=fv)
     flags.DEFINE_float("tolerance", TOLERANCE, "largest allowed |onnx - load_policy| action difference [m]",
@@ -198,7 +205,7 @@ def main(argv):
     fv = flags.FLAGS
     cli.check(fv.check_samples >= 0, "check_samples", fv.check_samples, "an integer >= 0")
     cli.check(fv.tolerance > 0, "tolerance", fv.tolerance, "a positive number of metres")
-    output = fv.output or os.path.splitext(rest[0])[0] + ".onnx"
+    output = fv.output or default_output(rest[0])
     try:
         policy = export(rest[0], output)
     except RuntimeError as e:  # onnx missing

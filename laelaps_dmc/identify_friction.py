@@ -724,6 +724,9 @@ def run(f, data: Optional[str] = None) -> int:
     if not f.simulate and not data:
         raise cli.FlagError("no DATA.csv given (or use --simulate); see --help for the CSV format")
     cli.check(f.simulate or not f.output_csv, "output_csv", f.output_csv, "only with --simulate")
+    for name in ("plot", "output", "output_csv"):  # before the fit, so a bad path does not waste a simulation
+        if f[name].value:
+            cli.output_file(name, f[name].value)
     base = _drivetrain(f.drivetrain)
     unit = base.unit(f.joint)
     if f.simulate:

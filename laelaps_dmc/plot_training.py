@@ -168,7 +168,7 @@ def run(f, logdir: Optional[str] = None) -> int:
         raise cli.FlagError("no LOGDIR given: expected a laelaps_dmc.train --logdir or its metrics.csv")
     cli.check(f.window >= 1, "window", f.window, "an integer >= 1")
     metrics_path(logdir)  # a missing run is refused before matplotlib is imported
-    path = plot(logdir, f.out, f.window, f.title)
+    path = plot(logdir, f.out and cli.output_file("out", f.out), f.window, f.title)
     print(f"wrote {path}")
     for k, v in summary(read_metrics(logdir)).items():
         print(f"  {k}: {v}")

@@ -16,12 +16,17 @@ policy file cannot run code on the machine that loads it):
     hidden_sizes  [int]                          activation  "relu" | "tanh" | "elu"
     layers        [{"weight": Tensor, "bias": Tensor}, ...]   the Linear layers of the actor MLP, input first
     config        dict of plain data (the training settings)
+    versions      {"mujoco": str, "dm-control": str}: the physics libraries of the process that wrote the file
 
 The MLP outputs 2 * action_dim numbers (loc, pre-softplus scale, TorchRL's NormalParamExtractor); the policy is
 the deterministic mode of TorchRL's TanhNormal: u = tanh(loc), action = mid + half_range * u, clipped to the
 bounds. A file trained with an action prior also holds `action_prior` [float] * action_dim, and then
 action = prior + u (high - prior) for u >= 0, prior + u (prior - low) for u < 0 (`laelaps_dmc.action_prior`).
 No TorchRL code is needed here.
+
+`load_policy` warns (`versions.VersionMismatchWarning`, one line) when the file was made with another mujoco or
+dm-control than the installed one: from its "versions" entry, else its config's, else the config.json next to it
+(files written before the entry); without any of them it says nothing.
 """
 
 from __future__ import annotations
@@ -34,7 +39,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from laelaps_dmc import action_prior
+from laelaps_dmc import action_prior, versions as versions_lib
 from laelaps_dmc.observations import flatten_observation
 
 POLICY_FORMAT = "laelaps_dmc.policy"
@@ -91,6 +96,8 @@ class Policy:
                              f"match obs_dim={self.obs_dim}, action_dim={self.action_dim}")
         prior = data.get("action_prior")
         self.action_prior = None if prior is None else action_prior.check(prior, self.action_low, self.action_high)
+        #: The mujoco / dm-control versions the file records (`recorded_versions`), None when unknown.
+        self.versions = recorded_versions(data, path)
 
     def flat_observation(self, observation) -> np.ndarray:
         if isinstance(observation, Mapping):
@@ -120,7 +127,8 @@ class Policy:
 
 def policy_data(*, task_name, obs_dim, action_dim, observation_keys, action_low, action_high, actor_mlp,
                 hidden_sizes, activation, config, step, prior=None) -> dict:
-    """The dict that `save_policy` writes (tensors and plain data only); `prior` None is the box prior."""
+    """The dict that a policy.pt holds (tensors and plain data only); `prior` None is the box prior. Its "versions"
+    are the installed mujoco / dm-control, the physics the file's numbers come from."""
     extra = {} if prior is None else {"action_prior": [float(v) for v in np.asarray(prior).ravel()]}
     return {**extra,
         "format": POLICY_FORMAT, "version": POLICY_VERSION, "task_name": str(task_name), "step": int(step),
@@ -128,8 +136,27 @@ def policy_data(*, task_name, obs_dim, action_dim, observation_keys, action_low,
         "action_low": [float(v) for v in np.asarray(action_low).ravel()],
         "action_high": [float(v) for v in np.asarray(action_high).ravel()],
         "hidden_sizes": [int(h) for h in hidden_sizes], "activation": str(activation),
-        "layers": mlp_layers(actor_mlp), "config": config,
+        "layers": mlp_layers(actor_mlp), "config": config, "versions": versions_lib.physics_versions(),
     }
+
+
+def recorded_versions(data: Mapping[str, Any], path: Optional[str] = None) -> Optional[dict]:
+    """The mujoco / dm-control versions a policy file records: its "versions", else its config's (every file
+    `laelaps_dmc.train` wrote), else those of the config.json next to `path`; None when none of them has any."""
+    config = data.get("config")
+    for entry in (data.get("versions"), config.get("versions") if isinstance(config, Mapping) else None):
+        found = versions_lib.recorded_physics_versions(entry)
+        if found is not None:
+            return found
+    if path is None or not os.path.isfile(path):
+        return None
+    config_path = os.path.join(os.path.dirname(os.path.abspath(path)), "config.json")
+    try:
+        with open(config_path) as f:
+            saved = json.load(f)
+    except (OSError, ValueError):  # no (readable) config.json: nothing recorded, no warning
+        return None
+    return versions_lib.recorded_physics_versions(saved.get("versions")) if isinstance(saved, dict) else None
 
 
 def load_policy(path, device="cpu") -> Policy:
@@ -154,7 +181,9 @@ def load_policy(path, device="cpu") -> Policy:
     if int(data["version"]) > POLICY_VERSION:
         raise ValueError(f"policy file {path} has version {data['version']}; this laelaps_dmc reads <= "
                          f"{POLICY_VERSION}")
-    return Policy(data, device=device, path=path)
+    policy = Policy(data, device=device, path=path)
+    versions_lib.version_mismatch_warning(policy.versions, path)
+    return policy
 
 
 # ------------------------------------------------------------------------------------------- policies by name

@@ -31,10 +31,11 @@ import os
 os.environ.setdefault("MUJOCO_GL", "egl")  # before dm_control picks a GL backend (glfw fails headless)
 
 import dataclasses  # noqa: E402
+import functools  # noqa: E402
 import math  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
-from typing import Callable, List, Optional, Sequence  # noqa: E402
+from typing import Callable, List, Optional, Sequence, Tuple  # noqa: E402
 
 import numpy as np  # noqa: E402
 from absl import flags  # noqa: E402
@@ -131,6 +132,40 @@ def _steps_for(seconds: float, control_timestep: float) -> int:
     return max(1, math.ceil(seconds / control_timestep - 1e-9))
 
 
+@functools.lru_cache(maxsize=None)
+def max_frame_size() -> Optional[Tuple[int, int]]:
+    """(width, height) [px] of the largest offscreen framebuffer this OpenGL makes (GL_MAX_RENDERBUFFER_SIZE within
+    GL_MAX_VIEWPORT_DIMS), from a throwaway 1x1 context (~20 ms); None when no GL context can be made (then the
+    render itself reports why)."""
+    try:
+        from dm_control import _render
+        from OpenGL import GL
+        context = _render.Renderer(max_width=1, max_height=1)
+    except Exception:  # no GL backend here: nothing to check against
+        return None
+    try:
+        with context.make_current() as ctx:
+            side = int(ctx.call(GL.glGetIntegerv, GL.GL_MAX_RENDERBUFFER_SIZE))
+            viewport = np.ravel(ctx.call(GL.glGetIntegerv, GL.GL_MAX_VIEWPORT_DIMS))
+    finally:
+        context.free()
+    return min(side, int(viewport[0])), min(side, int(viewport[1]))
+
+
+def frame_size_limit(physics) -> Optional[Tuple[int, int, str]]:
+    """(largest width, largest height [px], what that limit is) of an offscreen frame of `physics`, or None when
+    `max_frame_size` knows none. The model's offscreen buffer (`vis.global_.offwidth` x `offheight`, 640 x 480 here)
+    grows to the frame size before rendering, up to `max_frame_size()`; beyond it MuJoCo fails with
+    "Offscreen framebuffer is not complete"."""
+    limit = max_frame_size()
+    if limit is None:
+        return None
+    glob = physics.model.vis.global_
+    return (*limit, f"at most {limit[0]} x {limit[1]} px, the largest offscreen framebuffer this OpenGL makes (the "
+                    f"model's offscreen buffer, {glob.offwidth} x {glob.offheight} px, grows to the frame size up to "
+                    "that)")
+
+
 def _ensure_framebuffer(physics, width: int, height: int):
     """Grows the offscreen framebuffer (visual only; no effect on the simulation) before the GL context exists."""
     glob = physics.model.vis.global_
@@ -213,6 +248,9 @@ def _check_render_args(physics, fps, width, height, camera):
         raise ValueError(f"fps must be positive, got {fps}")
     if int(width) < 1 or int(height) < 1:
         raise ValueError(f"frame size must be positive, got width={width} height={height}")
+    limit = frame_size_limit(physics)
+    if limit is not None and (int(width) > limit[0] or int(height) > limit[1]):
+        raise ValueError(f"frame size {width} x {height} px is too large; expected {limit[2]}")
     return fps, int(width), int(height), resolve_camera(physics, camera)
 
 
@@ -395,8 +433,10 @@ class VideoWriter:
             if not self._gif_frames:
                 raise ValueError(f"no frames to write to {self.path!r}")
             import imageio.v3 as iio
+            durations = gif_durations_ms(len(self._gif_frames), self.fps)
+            # pillow takes one frame's duration as a number only (a list fails with a TypeError).
             iio.imwrite(self.path, np.stack(self._gif_frames), extension=".gif", plugin="pillow",
-                        duration=gif_durations_ms(len(self._gif_frames), self.fps), loop=0)
+                        duration=durations if len(durations) > 1 else durations[0], loop=0)
             self._gif_frames = []
 
     def __enter__(self):
@@ -471,11 +511,17 @@ def run(f) -> int:
     output = f.output if (f.output is not None or f.frames is not None) else "rollout.mp4"
     task_kwargs = {"random": f.seed, **cli.json_dict("task_kwargs", f.task_kwargs)}
     env = suite.load("laelaps", f.task, task_kwargs=task_kwargs)
+    limit = frame_size_limit(env.physics)
+    for i, name in enumerate(("width", "height")):  # before any file is written
+        cli.check(limit is None or f[name].value <= limit[i], name, f[name].value, limit and limit[2])
     camera = resolve_camera(env.physics, f.camera)
     policy = policy_lib.make_policy(f.policy, env, seed=f.seed)
     n_frames = int(round(f.seconds * f.fps))
     strip_at = strip_indices(n_frames, f.strip_count) if f.frames else []
     strip_frames = {}
+    for name, path in (("output", output), ("frames", f.frames)):
+        if path:
+            cli.output_file(name, path)
     writer = VideoWriter(output, f.fps) if output else None
 
     def on_frame(index, t, frame):

@@ -12,6 +12,11 @@ The percentile bootstrap (Efron & Tibshirani 1993, ch. 13): resample the n value
 times, take the mean of each resample, report the (1 - c) / 2 and (1 + c) / 2 quantiles of those means. With few
 episodes the interval is too narrow rather than too wide (it cannot reach beyond the observed values), so read it as
 a lower bound on the uncertainty. `None` entries (an undefined CoT) are skipped and `n` says how many values remain.
+
+Replicates (`clustered_mean_interval`): when each seed is run several times from slightly perturbed initial states,
+the episodes of one seed share its initial yaw and are not independent draws. The cluster bootstrap (Davison &
+Hinkley 1997, section 3.8) resamples whole seeds with replacement, so the interval is over seeds, while each seed's
+replicates average over the chaotic branches a last-bit difference between machines would pick.
 """
 
 from __future__ import annotations
@@ -71,6 +76,36 @@ def mean_interval(values, confidence: float = DEFAULT_CONFIDENCE, resamples: int
             "low": interval[0] if interval else None,
             "high": interval[1] if interval else None,
             "n": int(x.size), "confidence": float(confidence), "method": "percentile bootstrap"}
+
+
+def clustered_mean_interval(groups, confidence: float = DEFAULT_CONFIDENCE, resamples: int = DEFAULT_RESAMPLES,
+                            seed: int = 0) -> Dict:
+    """`mean_interval` over seeds with replicates: `groups` is one list of values per seed.
+
+    The mean is over every defined value; the interval resamples whole groups (a group with no defined value drops
+    out). One value per group gives the same mean and interval as `mean_interval`.
+    """
+    check_settings(confidence, resamples)
+    arrays = [_finite_values(g) for g in groups]
+    arrays = [a for a in arrays if a.size]
+    n = int(sum(a.size for a in arrays))
+    out = {"mean": None, "low": None, "high": None, "n": n, "groups": len(arrays), "confidence": float(confidence),
+           "method": "cluster bootstrap over seeds"}
+    if not arrays:
+        return out
+    sums = np.array([a.sum() for a in arrays])
+    counts = np.array([a.size for a in arrays], dtype=float)
+    out["mean"] = float(sums.sum() / counts.sum())
+    if len(arrays) == 1:  # one seed: no spread over seeds, so the plain bootstrap over its replicates
+        out["low"], out["high"] = bootstrap_mean_interval(arrays[0], confidence, resamples, seed)
+        return out
+    rng = np.random.default_rng(seed)
+    idx = rng.integers(0, len(arrays), size=(int(resamples), len(arrays)))
+    means = sums[idx].sum(axis=1) / counts[idx].sum(axis=1)
+    alpha = (1.0 - confidence) / 2.0
+    low, high = np.quantile(means, [alpha, 1.0 - alpha])
+    out["low"], out["high"] = float(low), float(high)
+    return out
 
 
 def format_interval(stats: Dict, digits: int = 2, percent: bool = False) -> str:

@@ -3,19 +3,21 @@
     from laelaps_dmc import suite
     env = suite.load("laelaps", "trot_energy")
 
-Tasks of the domain "laelaps" (paper section 4 compares the first four):
+Tasks of the domain "laelaps" (paper section 4 compares the first four, `BENCHMARKING`):
   * trot                  - eq. (8) only (reward "progress"): the "no energy term" baseline;
   * trot_energy           - the paper's reward, eq. (9) with E_tot = E_act + E_el (eqs. 6-7);
   * trot_mech_energy      - the energy term with the mechanical actuation energy E_act only ("similar approaches");
   * trot_joint_accel      - a joint-acceleration penalty in place of the energy term (the paper's refs [3], [8]);
   * treadmill_trot_energy - trot_energy on the Treadmill arena, distances relative to the belt surface.
-Beyond the paper (`EXTRA_TASKS`), each with trot_energy's reward and observations:
+Beyond the paper's comparison (`EXTRA_TASKS`: the treadmill and these three), each with trot_energy's reward and
+observations:
   * trot_energy_gains     - the action also sets the PV gains: (Kp, Kv) of the hips and of the knees, 16 numbers
                             (the paper's future work; `tasks.GainTrot`);
   * slope_trot_energy     - on an incline of `slope` degrees (default 6, positive uphill), progress and CoT along it
                             (`arenas.Slope`, `tasks.SlopeTrot`);
   * rough_trot_energy     - on a heightfield of bumps up to `amplitude` metres (default 0.03), redrawn every episode
                             from the episode's random state (`arenas.RoughFloor`).
+As in dm_control.suite, `ALL_TASKS` is every task, `BENCHMARKING + EXTRA_TASKS` (each task in exactly one of them).
 """
 
 from __future__ import annotations
@@ -48,16 +50,18 @@ _TASKS = {
 _ARENA_KWARGS = {Floor: (), Treadmill: ("belt_speed", "deck_length", "deck_width", "deck_height"),
                  Slope: ("slope",), RoughFloor: ("amplitude", "correlation_length")}
 _ROBOT_KWARGS = ("drivetrain", "ankle_preload", "total_mass")
-_EXTRA = ("trot_energy_gains", "slope_trot_energy", "rough_trot_energy")
+_BENCHMARKING = ("trot", "trot_energy", "trot_mech_energy", "trot_joint_accel")
 
-#: (domain, task) pairs of the paper's set-ups (level ground and the treadmill).
-ALL_TASKS = tuple((DOMAIN, task) for task in _TASKS if task not in _EXTRA)
-#: The tasks of the paper's comparison (level ground).
-BENCHMARKING = tuple((DOMAIN, task) for task in ("trot", "trot_energy", "trot_mech_energy", "trot_joint_accel"))
-#: Beyond the paper: the PV gains in the action, a slope, rough ground.
-EXTRA_TASKS = tuple((DOMAIN, task) for task in _EXTRA)
-#: Every task name, the paper's and the extra ones (what `load` accepts).
-TASKS_BY_DOMAIN = {DOMAIN: tuple(_TASKS)}
+#: The tasks of the paper's comparison (level ground); the MJX backend runs these.
+BENCHMARKING = tuple((DOMAIN, task) for task in _BENCHMARKING)
+#: Every other task: the treadmill, the PV gains in the action, a slope, rough ground.
+EXTRA_TASKS = tuple((DOMAIN, task) for task in _TASKS if task not in _BENCHMARKING)
+#: dm_control.suite's name for the same split.
+EXTRA = EXTRA_TASKS
+#: (domain, task) pairs of every task, each once: what `load` accepts.
+ALL_TASKS = BENCHMARKING + EXTRA_TASKS
+#: Every task name by domain (what `load` accepts).
+TASKS_BY_DOMAIN = {DOMAIN: tuple(task for _, task in ALL_TASKS)}
 
 
 def _check_names(domain_name: str, task_name: str):

@@ -66,6 +66,7 @@ class Trot(composer.Task):
         self._drivetrain_arrays = {k: per_actuator(k) for k in ("ratio", "torque_constant", "winding_resistance")}
         self._meter = self._make_meter(np.ones(8), np.ones(8))
         self._gain_factors = (np.ones(8), np.ones(8))  # domain randomisation's, per actuator
+        self._perturbation_rng = np.random.default_rng(cfg.init_perturbation_seed)
         self._build_observables()
         self._metrics = types.MappingProxyType({})
         self._action = self.nominal_action
@@ -235,6 +236,9 @@ class Trot(composer.Task):
         height = self._arena.ground_height(0.0, 0.0) + scene.home_height()
         noise = self._config.init_yaw_noise
         yaw = random_state.uniform(-noise, noise) if noise else 0.0
+        if self._config.init_perturbation:  # its own stream: the episode's random sequence stays the unperturbed one
+            dz, dyaw = self._perturbation_rng.normal(0.0, self._config.init_perturbation, size=2)
+            height, yaw = height + dz, yaw + dyaw
         position, quaternion = [0.0, 0.0, height], [np.cos(yaw / 2), 0, 0, np.sin(yaw / 2)]
         theta = self._arena.inclination
         if theta:  # on an incline: the home stance pitched with the surface, home_height along its normal

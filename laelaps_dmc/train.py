@@ -5,6 +5,7 @@ r"""Trains a learner (SAC by default, the paper's settings) on a Laelaps trottin
     python -m laelaps_dmc.train --logdir runs/trot_s1 --resume     # continue a killed run
 
 Every flag is a field of `laelaps_dmc.config.RunConfig` or `LearnerConfig`, with the field's docstring as its help.
+--resume warns in one line when config.json's mujoco / dm-control versions are not the installed ones.
 
 Outputs under --logdir:
   config.json     the RunConfig (config_version 2), library versions, git commit, the resumes
@@ -12,7 +13,7 @@ Outputs under --logdir:
   events.*        TensorBoard scalars, only when `tensorboard` is installed
   checkpoint.pt   the learner's state, counters, RNG states and the replay buffer's state (`laelaps_dmc.checkpoints`),
                   written atomically
-  policy.pt       the actor alone, for `laelaps_dmc.load_policy`
+  policy.pt       the actor alone, for `laelaps_dmc.load_policy`, with the mujoco / dm-control versions it ran with
   best_policy.pt  the actor of the best evaluation so far by --keep_best (same format, plus its "evaluation")
   replay_buffer/  the memory-mapped replay storage
 
@@ -29,14 +30,13 @@ import signal
 import subprocess
 import sys
 import time
-from importlib import metadata
 from typing import Any, Dict, Optional, Sequence
 
 import numpy as np
 import torch
 from absl import flags
 
-from laelaps_dmc import checkpoints, cli, config as config_lib, suite
+from laelaps_dmc import checkpoints, cli, config as config_lib, suite, versions as versions_lib
 from laelaps_dmc.checkpoints import CheckpointError
 from laelaps_dmc.config import LearnerConfig, RunConfig
 
@@ -104,7 +104,12 @@ def config_from_flags(fv: flags.FlagValues = flags.FLAGS):
     # Explicit flags win over the preset, the preset over the algorithm's own defaults, those over the dataclass's.
     preset = {k: v for k, v in config_lib.PRESETS.get(values["preset"], {}).items() if k not in explicit}
     values.update(preset)
-    values.update({k: v for k, v in algorithm_defaults(values["algo"], explicit).items() if k not in preset})
+    algo = {k: v for k, v in algorithm_defaults(values["algo"], explicit).items() if k not in preset}
+    values.update(algo)
+    if "frames_per_batch" not in explicit | set(preset) | set(algo):
+        # The default follows --num_workers / --num_envs, so that e.g. --backend mjx --num_envs 4 needs no more flags.
+        values["frames_per_batch"] = config_lib.default_frames_per_batch(values["backend"], values["num_workers"],
+                                                                         values["num_envs"])
     learner = LearnerConfig(**{k: values.pop(k) for k in config_lib.LEARNER_FIELDS})
     return RunConfig(learner=learner, **values), explicit
 
@@ -134,11 +139,18 @@ def _git_commit():
 def _versions():
     out = {"python": sys.version.split()[0]}
     for name in ("dm-control", "mujoco", "torch", "torchrl", "tensordict", "numpy", "laelaps_dmc"):
-        try:
-            out[name] = metadata.version(name)
-        except metadata.PackageNotFoundError:
-            out[name] = None
+        out[name] = versions_lib.installed_version(name)
     return out
+
+
+def check_logdir(logdir: str) -> None:
+    """FlagError unless --logdir is a directory or can become one (no existing file at it or above it)."""
+    path = os.path.abspath(logdir)
+    while not os.path.exists(path) and os.path.dirname(path) != path:
+        path = os.path.dirname(path)
+    where = "" if path == os.path.abspath(logdir) else f" ({path} is)"
+    cli.check(os.path.isdir(path), "logdir", logdir,
+              f"a directory for the run's files, existing or to be created, not a file{where}")
 
 
 def resolve_logdir(requested: RunConfig, resume: bool, explicit=()):
@@ -148,6 +160,7 @@ def resolve_logdir(requested: RunConfig, resume: bool, explicit=()):
     field (task, seed, task/environment kwargs, learner) that differs is an error, field by field.
     """
     logdir = requested.logdir
+    check_logdir(logdir)
     config_path, ckpt_path = os.path.join(logdir, CONFIG_FILE), os.path.join(logdir, CHECKPOINT_FILE)
     has_run = any(os.path.exists(os.path.join(logdir, f)) for f in (CONFIG_FILE, CHECKPOINT_FILE, REPLAY_DIR))
     if not resume:
@@ -174,6 +187,8 @@ def resolve_logdir(requested: RunConfig, resume: bool, explicit=()):
         if field in explicit:
             raise CheckpointError(f"--resume: {logdir} holds a run with {field}={old!r}, but --{field}={new!r} was "
                                   "given; drop the flag or choose another --logdir")
+    # "versions" is what the run last ran with (versions_at_start keeps the first): a change warns once.
+    versions_lib.version_mismatch_warning(saved_json.get("versions"), f"the run in {logdir}")
     changes = {k: v for k, v in config_lib.flat_fields(requested).items() if k in explicit and k != "logdir"}
     if "hidden_sizes" in changes:
         changes["hidden_sizes"] = tuple(changes["hidden_sizes"])

@@ -136,7 +136,7 @@ def test_cli_writes_strict_json_with_intervals_and_unique_labels(tmp_path, capsy
     pa, pb = _constant_file(a, np.tile(NOMINAL_LEG_ACTION, 4)), _constant_file(b, [-0.06, -0.52, 0.08] * 4)
     out = tmp_path / "report"
     assert evaluate.run(_flags("--policy", f"nominal,constant:{pa},constant:{pb}", "--episodes", "2",
-                               "--task_kwargs", json.dumps(SHORT), "--output_dir", str(out))) == 0
+                               "--replicates", "1", "--task_kwargs", json.dumps(SHORT), "--output_dir", str(out))) == 0
     report = _strict((out / "report.json").read_text())
     assert [r["label"] for r in report] == ["nominal", "constant:run_a/gait", "constant:run_b/gait"]
     for entry in report:
@@ -150,6 +150,7 @@ def test_cli_writes_strict_json_with_intervals_and_unique_labels(tmp_path, capsy
     md = (out / "report.md").read_text()
     assert "constant:run_b/gait" in md and "95 %" in md
     assert "`python -m laelaps_dmc.evaluate --episodes=2 --output_dir=" in md  # the command that reproduces it
+    assert "--replicates=1" in md
     assert (out / "evaluation.png").stat().st_size > 10_000
 
 
@@ -159,6 +160,80 @@ def test_labels_tell_runs_apart():
     assert evaluate.policy_labels(["nominal", "nominal"]) == ["nominal", "nominal#2"]
     assert evaluate.policy_labels(["agents/trot_energy_sac/policy.pt", "constant:agents/tuned_gait/gait.json"]) == \
         ["trot_energy_sac", "constant:tuned_gait/gait"]
+
+
+# -------------------------------------------------------------------------------------- replicates, the protocol
+
+
+def test_replicates_keep_the_seed_and_differ_only_by_a_reproducible_perturbation():
+    kwargs = {"time_limit": 3.0}
+    exact = evaluate.run_episode("trot_energy", "nominal", 100, kwargs)
+    r0 = evaluate.run_episode("trot_energy", "nominal", 100, kwargs, replicate=0, perturbation=1e-6)
+    r0_again = evaluate.run_episode("trot_energy", "nominal", 100, kwargs, replicate=0, perturbation=1e-6)
+    r1 = evaluate.run_episode("trot_energy", "nominal", 100, kwargs, replicate=1, perturbation=1e-6)
+    assert r0 == r0_again  # seeded: the same replicate is the same episode
+    assert (r0["replicate"], r1["replicate"]) == (0, 1)
+    assert len({exact["energy_total"], r0["energy_total"], r1["energy_total"]}) == 3  # three different branches
+    # 1e-6 m / rad is a perturbation, not a new start: the initial yaw is the seed's, to 1e-5 rad
+    yaws = [e["trace"]["yaw"][0] for e in (exact, r0, r1)]
+    assert max(yaws) - min(yaws) < 1e-5 and abs(yaws[0]) > 1e-4
+
+
+def test_published_protocol_runs_every_seed_replicates_times_and_clusters_by_seed():
+    result = evaluate.evaluate("trot_energy", "nominal", episodes=2, seed=100, task_kwargs=SHORT, replicates=3,
+                               perturbation=1e-6)
+    assert [(e["seed"], e["replicate"]) for e in result["episodes"]] == [(s, r) for s in (100, 101) for r in range(3)]
+    values = [e["energy_total"] for e in result["episodes"]]
+    clustered = statistics.clustered_mean_interval([values[:3], values[3:]])
+    assert result["summary"]["energy_total"] == {"mean": pytest.approx(np.mean(values)), "episodes": 6}
+    assert result["ci95"]["energy_total"] == {"low": clustered["low"], "high": clustered["high"]}
+    assert "cluster-bootstrap" in evaluate.protocol_text(result)
+    with pytest.raises(ValueError, match="replicates=2 needs perturbation > 0"):
+        evaluate.evaluate("trot_energy", "nominal", episodes=1, task_kwargs=SHORT, replicates=2)
+    flags_ = _flags()
+    assert (flags_.episodes, flags_.replicates, flags_.perturbation) == (20, 3, 1e-6)  # the published protocol
+
+
+def test_cluster_bootstrap_resamples_seeds_not_episodes():
+    values = [0.9, 1.0, 1.1, 2.0]
+    assert statistics.clustered_mean_interval([[v] for v in values]) == {
+        **statistics.mean_interval(values), "groups": 4, "method": "cluster bootstrap over seeds"}
+    # two seeds whose replicates agree closely: the interval spans the seeds' spread, not the replicates'
+    tight = statistics.clustered_mean_interval([[1.0, 1.001, 0.999], [2.0, 2.001, 1.999]])
+    assert tight["low"] < 1.05 and tight["high"] > 1.95 and tight["n"] == 6 and tight["groups"] == 2
+    assert statistics.clustered_mean_interval([[None], [None, None]])["mean"] is None
+
+
+def test_cli_draws_a_progress_bar_unless_told_not_to(capsys):
+    evaluate.run(_flags("--policy", "nominal", "--episodes", "2", "--replicates", "1", "--task_kwargs",
+                        json.dumps(SHORT)))
+    assert "2/2" in capsys.readouterr().err
+    evaluate.run(_flags("--policy", "nominal", "--episodes", "2", "--replicates", "1", "--noprogress",
+                        "--task_kwargs", json.dumps(SHORT)))
+    assert "episode" not in capsys.readouterr().err
+
+
+def test_the_ellipse_centre_ticks_do_not_overlap(tmp_path):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    result = evaluate.evaluate("trot_energy", "agents/trot_energy/policy.pt", episodes=1, task_kwargs={"time_limit": 4.0})
+    captured = {}
+    real_close = plt.close
+    plt.close = lambda fig: captured.setdefault("fig", fig)
+    try:
+        evaluate.plot([result], str(tmp_path / "e.png"))
+    finally:
+        plt.close = real_close
+    fig = captured["fig"]
+    renderer = fig.canvas.get_renderer()
+    for ax in fig.axes:
+        boxes = [t.get_window_extent(renderer) for t in ax.get_xticklabels() if t.get_text() and t.get_visible()]
+        boxes = [b for b in boxes if ax.bbox.x0 - 5 <= (b.x0 + b.x1) / 2 <= ax.bbox.x1 + 5]  # drawn ticks only
+        for left, right in zip(boxes, boxes[1:]):
+            assert left.x1 <= right.x0, f"x tick labels overlap in {ax.get_title()!r}"
+    real_close(fig)
 
 
 # ----------------------------------------------------------------------------------------------- refused input
@@ -171,6 +246,9 @@ def test_labels_tell_runs_apart():
     (["--task", "gallop"], "--task='gallop'"),
     (["--policy", "nominal,,random"], "--policy="),
     (["--task_kwargs", "[1]"], "--task_kwargs"),
+    (["--replicates", "0"], "--replicates=0"),
+    (["--replicates", "2", "--perturbation", "0"], "--perturbation=0"),
+    (["--perturbation", "0.5"], "--perturbation=0.5"),
 ])
 def test_impossible_flags_are_refused_naming_the_flag(args, match):
     with pytest.raises(cli.FlagError, match=match):

@@ -15,7 +15,7 @@ import torch
 onnx = pytest.importorskip("onnx")
 ort = pytest.importorskip("onnxruntime")
 
-from laelaps_dmc import export, load_policy, suite  # noqa: E402
+from laelaps_dmc import cli, export, load_policy, suite  # noqa: E402
 from laelaps_dmc.observations import flatten_observation  # noqa: E402
 from laelaps_dmc.policy import build_mlp, policy_data  # noqa: E402
 
@@ -126,3 +126,28 @@ def test_command_line(tmp_path):
     proc = subprocess.run([sys.executable, "-m", "laelaps_dmc.export", str(tmp_path / "missing.pt")],
                           capture_output=True, text=True, env=env, timeout=120)
     assert proc.returncode == 2 and "missing.pt does not exist" in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_without_output_it_writes_into_the_current_directory(tmp_path):
+    """Not beside the policy (agents/ is inside the repository): `./<stem>.onnx`, and the name is printed."""
+    beside = os.path.splitext(SHIPPED)[0] + ".onnx"
+    assert not os.path.exists(beside)
+    env = dict(os.environ, MUJOCO_GL="egl")
+    proc = subprocess.run([sys.executable, "-m", "laelaps_dmc.export", SHIPPED, "--check_samples", "0"],
+                          capture_output=True, text=True, env=env, timeout=120, cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert (tmp_path / "policy.onnx").is_file() and not os.path.exists(beside)
+    assert proc.stdout.startswith(f"wrote {os.path.join(os.curdir, 'policy.onnx')}: trot_energy policy")
+    assert export.default_output("runs/a/best_policy.pt") == os.path.join(os.curdir, "best_policy.onnx")
+
+
+def test_missing_output_directories_are_created(tmp_path):
+    out = tmp_path / "new" / "deeper" / "robot.onnx"
+    export.export(SHIPPED, str(out))
+    assert _onnx_actions(str(out), np.zeros((1, 90))).shape == (1, 12)
+    # What cannot be made is a one-line flag error naming --output, not a traceback.
+    (tmp_path / "a_file").write_text("")
+    with pytest.raises(cli.FlagError, match=r"--output=.*a_file.*robot.onnx.*cannot create its directory"):
+        export.export(SHIPPED, str(tmp_path / "a_file" / "robot.onnx"))
+    with pytest.raises(cli.FlagError, match=r"--output=.*not allowed; expected a file name, not a directory"):
+        export.export(SHIPPED, str(tmp_path / "new"))

@@ -174,14 +174,14 @@ def test_cli_fit_plot_json_round_trip(tmp_path, capsys):
     csv_path = _write(tmp_path, _csv_text(v, i), "hip.csv")
     v, _, i = _synthetic(0.25, 0.8, 0.01, joint="knee", seed=1)
     knee_path = _write(tmp_path, _csv_text(v, i), "knee.csv")
-    params, plot = str(tmp_path / "params.json"), str(tmp_path / "hip.png")
+    params, plot = str(tmp_path / "params.json"), str(tmp_path / "figures" / "hip.png")  # figures/: created
     assert _cli(csv_path, "--joint", "hip", "--plot", plot, "--output", params) == 0
     out = capsys.readouterr().out
     printed = dict(re.findall(r"(f1|f2|R\^2) = ([-0-9.e+]+)", out))
     assert float(printed["f1"]) == pytest.approx(0.3, abs=0.01)
     assert float(printed["f2"]) == pytest.approx(1.2, abs=0.02)
     assert 0.999 < float(printed["R^2"]) <= 1 and " 80 samples (40 +, 40 -" in out
-    assert (tmp_path / "hip.png").stat().st_size > 10_000
+    assert (tmp_path / "figures" / "hip.png").stat().st_size > 10_000
     # A second run into the same file adds the knee and keeps the hip.
     assert _cli(knee_path, "--joint", "knee", "--output", params) == 0
     data = json.loads((tmp_path / "params.json").read_text())
@@ -230,7 +230,8 @@ def test_simulated_experiment_recovers_model_friction(joint, tmp_path):
 
 
 def test_simulate_cli_writes_csv_and_params(tmp_path, capsys):
-    model, csv_path, params = str(tmp_path / "model.json"), str(tmp_path / "knee.csv"), str(tmp_path / "p.json")
+    model, csv_path = str(tmp_path / "model.json"), str(tmp_path / "samples" / "knee.csv")  # samples/: created
+    params = str(tmp_path / "fits" / "p.json")
     drivetrain_lib.load_drivetrain(MODEL).save_json(model)
     assert _cli("--simulate", "--joint", "knee", "--drivetrain", model, "--velocities", "1,3",
                 "--output_csv", csv_path, "--output", params) == 0

@@ -92,6 +92,8 @@ def test_cli_writes_the_png_and_prints_the_summary(tmp_path, capsys):
     assert "wrote" in out and "train_last20_cost_of_transport" in out
     png = str(tmp_path / "curve.png")
     assert _cli(os.path.join(logdir, "metrics.csv"), "--out", png) == 0 and os.path.getsize(png) > 10_000
+    png = tmp_path / "figures" / "new" / "curve.png"  # missing directories are created, as by every tool
+    assert _cli(logdir, "--out", str(png)) == 0 and png.stat().st_size > 10_000
 
 
 @pytest.mark.parametrize("args,match", [

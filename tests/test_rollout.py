@@ -194,3 +194,38 @@ def test_bad_output_names(tmp_path):
         rollout.VideoWriter(tmp_path / "x.avi", fps=30)
     with pytest.raises(cli.FlagError, match="--frames=.*strip.jpg.*ending in .png"):
         _cli("--frames", str(tmp_path / "strip.jpg"))
+
+
+def test_a_frame_larger_than_the_offscreen_framebuffer_is_a_one_line_error(tmp_path):
+    """--width 100000 ended in mujoco.FatalError "Offscreen framebuffer is not complete" after the video file was
+    opened; now it is refused first, with the limit."""
+    import subprocess
+    import sys
+    width, height = rollout.max_frame_size()
+    out = tmp_path / "x.mp4"
+    proc = subprocess.run([sys.executable, "-m", "laelaps_dmc.rollout", "--width", "100000", "--seconds", "0.5",
+                           "--noprogress", "--output", str(out)], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2 and proc.stderr.strip().count("\n") == 0, proc.stderr
+    assert proc.stderr.startswith("python -m laelaps_dmc.rollout: error: --width=100000 is not allowed; expected "
+                                  f"at most {width} x {height} px")
+    assert "offscreen buffer, 640 x 480 px" in proc.stderr and not out.exists()
+    with pytest.raises(cli.FlagError, match=f"--height={height + 1} is not allowed; expected at most {width} x"):
+        _cli("--height", str(height + 1), "--output", str(out))
+    env = _env()
+    with pytest.raises(ValueError, match=f"frame size {width + 1} x 48 px is too large; expected at most {width}"):
+        rollout.render_episode(env, policy_lib.nominal_policy(env), seconds=0.5, width=width + 1, height=48)
+    # Above the model's 640 x 480 buffer and within the limit still renders: the buffer grows.
+    r = rollout.render_episode(env, policy_lib.nominal_policy(env), seconds=0.5, fps=2, width=700, height=24,
+                               shadows=False)
+    assert r.frames.shape == (1, 24, 700, 3)
+
+
+def test_missing_output_directories_are_created(tmp_path):
+    video, strip = tmp_path / "v" / "w" / "a.gif", tmp_path / "s" / "strip.png"
+    assert _cli("--seconds", "0.5", "--fps", "2", "--width", str(W), "--height", str(H), "--noshadows",
+                "--noprogress", "--output", str(video), "--frames", str(strip), "--strip_count", "1") == 0
+    assert iio.imread(video, index=None).shape == (1, H, W, 3)  # a one-frame GIF too (pillow wants a number)
+    assert iio.imread(strip).shape == (H, W, 3)
+    (tmp_path / "a_file").write_text("")
+    with pytest.raises(cli.FlagError, match="--frames=.*cannot create its directory"):
+        _cli("--seconds", "0.5", "--width", str(W), "--height", str(H), "--frames", str(tmp_path / "a_file" / "s.png"))

@@ -216,7 +216,7 @@ def test_seeded_episodes_repeat():
 
 
 def test_suite_names():
-    assert ("laelaps", "trot_energy") in suite.ALL_TASKS and len(suite.ALL_TASKS) == 5
+    assert ("laelaps", "trot_energy") in suite.ALL_TASKS and len(suite.ALL_TASKS) == 8
     assert set(suite.BENCHMARKING) <= set(suite.ALL_TASKS)
     with pytest.raises(ValueError, match="valid tasks: .*trot_energy"):
         suite.load("laelaps", "gallop")
@@ -226,6 +226,22 @@ def test_suite_names():
         suite.load("laelaps", "trot", task_kwargs={"no_such_argument": 1})
     with pytest.raises(ValueError, match="multiple of"):
         suite.load("laelaps", "trot", task_kwargs={"control_timestep": 0.4999})
+
+
+def test_all_tasks_is_every_loadable_task_once_split_into_benchmarking_and_extra():
+    """dm_control.suite's convention: ALL_TASKS is every task, BENCHMARKING and EXTRA partition it."""
+    names = [task for _, task in suite.ALL_TASKS]
+    assert len(names) == len(set(names)) and {domain for domain, _ in suite.ALL_TASKS} == {suite.DOMAIN}
+    assert suite.ALL_TASKS == suite.BENCHMARKING + suite.EXTRA_TASKS and suite.EXTRA == suite.EXTRA_TASKS
+    assert not set(suite.BENCHMARKING) & set(suite.EXTRA_TASKS)
+    assert set(suite.TASKS_BY_DOMAIN) == {suite.DOMAIN} and list(suite.TASKS_BY_DOMAIN[suite.DOMAIN]) == names
+    # What `load` accepts: every listed name builds, and the refusal of any other lists exactly these names.
+    for name in names:
+        assert suite.build_task(name) is not None
+    with pytest.raises(ValueError) as error:
+        suite.load(suite.DOMAIN, "no_such_task")
+    assert str(error.value).endswith(f"valid tasks: {names}")
+    assert {"trot", "trot_energy", "treadmill_trot_energy", "rough_trot_energy"} <= set(names)
 
 
 def test_viewer_runtime_drives_the_environment_without_a_display():

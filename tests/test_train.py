@@ -14,11 +14,14 @@ import subprocess
 import sys
 import time
 
+import warnings
+
 import numpy as np
 import pytest
 import torch
+from absl import flags
 
-from laelaps_dmc import load_policy, suite, train
+from laelaps_dmc import cli, config as config_lib, load_policy, suite, train, versions
 from laelaps_dmc.observations import flatten_observation
 
 TINY = ["--task_kwargs", json.dumps({"time_limit": 5.0}), "--learning_starts", "50", "--buffer_size", "1000",
@@ -290,3 +293,92 @@ def test_help_exits_zero_and_lists_every_flag():
     assert proc.returncode == 0, proc.stderr[-2000:]
     for flag in ("--total_steps", "--buffer_size", "--algo", "--task_kwargs", "--resume"):
         assert flag in proc.stdout
+
+
+def _config(*args):
+    """The RunConfig of a train command line, parsed into a fresh FlagValues (nothing runs)."""
+    fv = flags.FlagValues()
+    train.define_flags(fv)
+    fv(["train", *args])
+    return train.config_from_flags(fv)[0]
+
+
+def test_frames_per_batch_default_follows_num_envs_and_num_workers():
+    """--backend mjx --num_envs 4 failed: the default 10 is no multiple of 4. Not given, the default is the smallest
+    multiple of the robots (mjx) or workers (mujoco) >= 10; given, it is kept, and a bad one is still an error."""
+    assert _config().frames_per_batch == 10 == config_lib.FRAMES_PER_BATCH
+    assert _config("--backend", "mjx", "--num_envs", "4").frames_per_batch == 12
+    assert _config("--backend", "mjx", "--num_envs", "5").frames_per_batch == 10
+    assert _config("--backend", "mjx", "--num_envs", "64").frames_per_batch == 64
+    assert _config("--num_workers", "3").frames_per_batch == 12
+    assert _config("--num_workers", "2").frames_per_batch == 10
+    assert _config("--num_envs", "4").frames_per_batch == 10  # num_envs counts only with --backend mjx
+    assert _config("--backend", "mjx", "--num_envs", "4", "--frames_per_batch", "8").frames_per_batch == 8
+    with pytest.raises(ValueError, match=r"frames_per_batch \(10\) must be a multiple of it"):
+        _config("--backend", "mjx", "--num_envs", "4", "--frames_per_batch", "10")
+    with pytest.raises(ValueError, match="frames_per_batch=10 must be a multiple of num_workers=3"):
+        _config("--num_workers", "3", "--frames_per_batch", "10")
+    fv = flags.FlagValues()
+    train.define_flags(fv)
+    assert "smallest such multiple >= 10" in fv["frames_per_batch"].help
+
+
+def test_a_logdir_that_is_a_file_is_a_one_line_flag_error(tmp_path):
+    """It ended in a FileExistsError traceback after the environments were built."""
+    path = tmp_path / "notes.txt"
+    path.write_text("not a run")
+    proc = _run("--logdir", str(path), "--total_steps", "10")
+    assert proc.returncode == 2 and proc.stderr.strip().count("\n") == 0, proc.stderr[-3000:]
+    assert proc.stderr.startswith(f"python -m laelaps_dmc.train: error: --logdir={str(path)!r} is not allowed; "
+                                  "expected a directory for the run's files, existing or to be created, not a file")
+    with pytest.raises(cli.FlagError, match=f"not a file \\({path} is\\)"):
+        train.check_logdir(str(path / "run"))
+    train.check_logdir(str(tmp_path / "new" / "run"))  # a directory to be created is fine
+    assert path.read_text() == "not a run"
+
+
+def test_run_policy_files_record_the_physics_versions(tiny_run):
+    logdir, _ = tiny_run
+    config = json.load(open(os.path.join(logdir, "config.json")))
+    for name in (train.POLICY_FILE, train.BEST_POLICY_FILE):
+        data = torch.load(os.path.join(logdir, name), weights_only=True)
+        assert data["versions"] == versions.physics_versions() == \
+            {k: config["versions"][k] for k in versions.PHYSICS_PACKAGES}, name
+
+
+def _doctored_copy(logdir, tmp_path):
+    """A copy of the run whose config.json says it was made with mujoco 0.0.0."""
+    copy = str(tmp_path / "copy")
+    shutil.copytree(logdir, copy)
+    path = os.path.join(copy, "config.json")
+    config = json.load(open(path))
+    config["versions"]["mujoco"] = "0.0.0"
+    json.dump(config, open(path, "w"))
+    return copy
+
+
+def test_resume_warns_once_when_the_run_was_made_with_another_mujoco(tiny_run, tmp_path):
+    logdir, _ = tiny_run
+    requested = train.RunConfig(logdir=logdir, progress=False)
+
+    def resolve(cfg):
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            train.resolve_logdir(cfg, True)
+        return [w for w in caught if issubclass(w.category, versions.VersionMismatchWarning)]
+
+    assert resolve(requested) == []  # made with the installed versions
+    copy = _doctored_copy(logdir, tmp_path)
+    caught = resolve(requested.replace(logdir=copy))
+    assert len(caught) == 1 and str(caught[0].message).startswith(f"the run in {copy} was made with mujoco 0.0.0")
+    # On the command line: one line in the errors' style, and the run goes on; config.json then records the
+    # versions it runs with (versions_at_start keeps the first).
+    proc = _run("--logdir", copy, "--resume", "--total_steps", "130")
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    lines = [line for line in proc.stderr.splitlines() if "0.0.0" in line]
+    assert len(lines) == 1 and lines[0].startswith(f"python -m laelaps_dmc.train: warning: the run in {copy} was "
+                                                   "made with mujoco 0.0.0 / dm-control "), proc.stderr[-3000:]
+    assert lines[0].endswith("its numbers may not reproduce")
+    config = json.load(open(os.path.join(copy, "config.json")))
+    assert config["versions"]["mujoco"] == versions.physics_versions()["mujoco"]
+    assert config["versions_at_start"]["mujoco"] == "0.0.0"
