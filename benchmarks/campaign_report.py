@@ -43,7 +43,9 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(HERE)
 sys.path.insert(0, ROOT)
 
-from laelaps_dmc import checkpoints, evaluate, plot_training, rewards, statistics, sweep, train  # noqa: E402
+from laelaps_dmc.learning import checkpoints  # noqa: E402
+from laelaps_dmc import evaluate, plot_training, statistics, sweep, train
+from laelaps_dmc.env import rewards
 
 #: The paper's reward variants (section 4, Fig. 8b) in the order of the figure.
 VARIANTS = ("trot", "trot_energy", "trot_mech_energy", "trot_joint_accel")

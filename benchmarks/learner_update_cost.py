@@ -17,7 +17,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 import torch  # noqa: E402
 from tensordict import TensorDict  # noqa: E402
 
-from laelaps_dmc import learners, torchrl_env  # noqa: E402
+from laelaps_dmc.learning import learners, torchrl_env  # noqa: E402
 from laelaps_dmc.config import LearnerConfig  # noqa: E402
 
 

@@ -3,7 +3,7 @@
     python benchmarks/mjx_throughput.py [--num_envs 1,16,64,256] [--precision float64|float32] [--steps 2]
         [--mujoco_steps 10] [--json out.json]
 
-For each N: builds `laelaps_dmc.mjx.BatchedTrot("trot_energy", N)`, times the first agent step (its compilation
+For each N: builds `laelaps_dmc.mjx.backend.BatchedTrot("trot_energy", N)`, times the first agent step (its compilation
 included) and then `--steps` agent steps of the nominal trot (random actions are not needed: the cost of a step
 hardly depends on the action), and reports agent steps/s = N / seconds per batched step, and physics steps/s
 (x 2500). The MuJoCo path is one composer env (`suite.load`, the C fast path) stepping the same action.
@@ -51,7 +51,7 @@ def main():
     import jax
     if args.precision == "float64":
         jax.config.update("jax_enable_x64", True)
-    from laelaps_dmc import mjx as lmjx
+    from laelaps_dmc.mjx.backend.backend import backend as lmjx
 
     device = jax.devices()[0]
     device_name = f"{device.platform}:{getattr(device, 'device_kind', '')}".rstrip(":")

@@ -13,8 +13,9 @@ import time
 import mujoco
 import numpy as np
 
-from laelaps_dmc import kinematics, suite
-from laelaps_dmc.environment import LaelapsEnvironment
+from laelaps_dmc.control import kinematics
+from laelaps_dmc import suite
+from laelaps_dmc.env.environment import LaelapsEnvironment
 
 
 def _env(loop_solref=None, option=None, **task_kwargs):

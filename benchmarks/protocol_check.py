@@ -59,9 +59,16 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--output", default=None, help="write the rows as JSON here")
     ap.add_argument("--num_workers", type=int, default=2)
+    ap.add_argument("--resume", action="store_true", help="keep the rows already in --output, run the rest")
     args = ap.parse_args(argv)
     rows = []
+    if args.resume and args.output and os.path.exists(args.output):
+        with open(args.output) as fh:
+            rows = json.load(fh)
+    done = {(r["task"], r["policy"]) for r in rows}
     for task, spec in POLICIES:
+        if (task, spec) in done:
+            continue
         rows.append(check(task, spec, args.num_workers))
         if args.output:  # a row at a time: a killed run keeps what it measured
             os.makedirs(os.path.dirname(os.path.abspath(args.output)), exist_ok=True)

@@ -43,7 +43,7 @@ def make_vec_env(n_envs: int, seed: int):
 
 def evaluate(model, seed: int, episodes: int) -> dict:
     """The policy's deterministic action on laelaps_dmc.train's evaluation episodes; the episode-record means."""
-    from laelaps_dmc import action_prior, run_log, torchrl_env
+    from laelaps_dmc.learning import action_prior, run_log, torchrl_env
     from tensordict.nn import TensorDictModule
     env = torchrl_env.make_env(TASK, seed + 10_000)
     env.set_seed(seed + 10_000)
@@ -73,7 +73,7 @@ def main():
     parser.add_argument("--n_envs", type=int, default=2)
     args = parser.parse_args()
     from stable_baselines3 import SAC
-    from laelaps_dmc import run_log
+    from laelaps_dmc.learning import run_log
 
     os.makedirs(args.logdir, exist_ok=True)
     model_path, buffer_path = os.path.join(args.logdir, "sb3_model.zip"), os.path.join(args.logdir, "sb3_buffer.pkl")

@@ -26,13 +26,14 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 import torch  # noqa: E402
 
-from laelaps_dmc import agent, train  # noqa: E402
+from laelaps_dmc.learning import agent  # noqa: E402
+from laelaps_dmc import train
 from laelaps_dmc.config import LearnerConfig, RunConfig  # noqa: E402
 
 
 def pure_rate(task, workers, steps, frames_per_batch, task_kwargs):
     """The collector with the same (untrained, stochastic) actor and no learner."""
-    from laelaps_dmc.torchrl_env import make_env
+    from laelaps_dmc.learning.torchrl_env import make_env
     env = make_env(task, 0, task_kwargs=task_kwargs)
     actor, _ = agent.make_agent(env)
     env.close()

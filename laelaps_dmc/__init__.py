@@ -5,9 +5,9 @@ import os as _os
 # Rendering needs no display: EGL (Mesa llvmpipe) works headless; dm_control would otherwise pick glfw and fail.
 _os.environ.setdefault("MUJOCO_GL", "egl")
 
-from laelaps_dmc.drivetrain import ActuationUnit, Drivetrain, load_drivetrain  # noqa: E402
-from laelaps_dmc.robot import LEGS, Laelaps  # noqa: E402
-from laelaps_dmc.arenas import Floor, Treadmill  # noqa: E402
+from laelaps_dmc.control.drivetrain import ActuationUnit, Drivetrain, load_drivetrain  # noqa: E402
+from laelaps_dmc.env.robot import LEGS, Laelaps  # noqa: E402
+from laelaps_dmc.env.arenas import Floor, Treadmill  # noqa: E402
 
 import warnings as _warnings  # noqa: E402
 
@@ -22,10 +22,14 @@ __version__ = "0.1.0"
 
 
 def load_policy(path, device="cpu"):
-    """Loads a trained policy file (`policy.pt`) as a callable observation -> action; see `laelaps_dmc.policy`."""
-    from laelaps_dmc.policy import load_policy as _load
+    """Loads a trained policy file (`policy.pt`) as a callable observation -> action; see `laelaps_dmc.learning.policy`."""
+    from laelaps_dmc.learning.policy import load_policy as _load
     return _load(path, device=device)
 
+
+from laelaps_dmc import _moved  # noqa: E402
+
+_moved.install()  # the flat layout's module paths, for one release
 
 __all__ = ["ActuationUnit", "Drivetrain", "Floor", "LEGS", "Laelaps", "Treadmill", "load_drivetrain", "load_policy"]
 

@@ -44,9 +44,10 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 import numpy as np  # noqa: E402
 from absl import flags  # noqa: E402
 
-from laelaps_dmc import cli, metrics, statistics, suite, versions  # noqa: E402
-from laelaps_dmc import policy as policy_lib  # noqa: E402
-from laelaps_dmc.robot import LEGS, quat_to_rpy  # noqa: E402
+from laelaps_dmc import cli, statistics, suite, versions  # noqa: E402
+from laelaps_dmc.env import metrics
+from laelaps_dmc.learning import policy as policy_lib  # noqa: E402
+from laelaps_dmc.env.robot import LEGS, quat_to_rpy  # noqa: E402
 from laelaps_dmc.rollout import rollout  # noqa: E402
 
 #: The protocol of every published number (README, agents/, docs/results.md): 20 seeds x 3 perturbed replicates.

@@ -32,7 +32,7 @@ import numpy as np
 from absl import flags
 
 from laelaps_dmc import cli
-from laelaps_dmc.policy import Policy, load_policy
+from laelaps_dmc.learning.policy import Policy, load_policy
 
 INPUT_NAME, OUTPUT_NAME = "observation", "action"
 #: Opset and IR version: old enough for the onnxruntime of a robot's Linux image (1.12 and later), new enough for Gemm

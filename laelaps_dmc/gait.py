@@ -32,7 +32,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 import numpy as np  # noqa: E402
 from absl import flags  # noqa: E402
 
-from laelaps_dmc.robot import LEGS  # noqa: E402
+from laelaps_dmc.env.robot import LEGS  # noqa: E402
 
 #: The diagonal pairs of the trot, as indices into LEGS (RF, RH, LF, LH).
 DIAGONAL_PAIRS = {"RF+LH": (LEGS.index("RF"), LEGS.index("LH")), "LF+RH": (LEGS.index("LF"), LEGS.index("RH"))}
@@ -87,7 +87,7 @@ def record_contacts(env, policy, seconds: Optional[float] = DEFAULT_WINDOW[1]):
       (times [s] (n,), contacts (n, 4) bool in LEGS order, episode record or None): the record
       (`metrics.episode_record`) when the episode ended, by a fall, the goal or the time limit.
     """
-    from laelaps_dmc import metrics
+    from laelaps_dmc.env import metrics
     if seconds is not None and not (np.isfinite(seconds) and seconds > 0):
         raise ValueError(f"seconds={seconds!r} must be a finite duration > 0 s (or None: to the episode's end)")
     timestep = env.reset()
@@ -136,7 +136,7 @@ def analyse(task: str = "trot_energy", policy_spec="nominal", seed: int = 0, win
     `to_end` runs the episode on to its end and adds its record under "episode" (distance, CoT, success, ...).
     Raises ValueError if the episode ends (a fall) before the window does.
     """
-    from laelaps_dmc import policy as policy_lib
+    from laelaps_dmc.learning import policy as policy_lib
     from laelaps_dmc import suite
     start, end = (float(w) for w in window)
     if not (0 <= start < end and np.isfinite(end)):
@@ -205,7 +205,7 @@ def define_flags(fv: flags.FlagValues = flags.FLAGS) -> None:
 
 def run(f) -> int:
     from laelaps_dmc import cli, suite
-    from laelaps_dmc import policy as policy_lib
+    from laelaps_dmc.learning import policy as policy_lib
     tasks = suite.TASKS_BY_DOMAIN[suite.DOMAIN]
     cli.check(f.task in tasks, "task", f.task, f"one of {list(tasks)}")
     try:

@@ -31,7 +31,7 @@ from typing import Any, Mapping, Optional
 
 import numpy as np
 
-from laelaps_dmc import observations as obs_lib
+from laelaps_dmc.env import observations as obs_lib
 from laelaps_dmc import suite
 
 NAMESPACE = "laelaps_dmc"

@@ -35,9 +35,11 @@ import numpy as np
 from absl import flags
 from dm_control import composer, mjcf
 
-from laelaps_dmc import cli, controller, scene
-from laelaps_dmc import drivetrain as drivetrain_lib
-from laelaps_dmc.robot import LEGS, Laelaps
+from laelaps_dmc import cli
+from laelaps_dmc.control import controller
+from laelaps_dmc.env import scene
+from laelaps_dmc.control import drivetrain as drivetrain_lib
+from laelaps_dmc.env.robot import LEGS, Laelaps
 
 VELOCITY_COLUMN = "joint_velocity"
 CURRENT_COLUMN = "motor_current"

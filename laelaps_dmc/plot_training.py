@@ -4,7 +4,7 @@
     python -m laelaps_dmc.plot_training runs/trot_energy_sac --out docs/trot_energy_sac_curve.png --window 20
 
 LOGDIR (the one positional argument) is a `laelaps_dmc.train --logdir`, or its metrics.csv. Its columns come from
-the metric schema (`laelaps_dmc.metrics.EPISODE_KEYS`: return, steps, distance, cost_of_transport, ...); files of
+the metric schema (`laelaps_dmc.env.metrics.EPISODE_KEYS`: return, steps, distance, cost_of_transport, ...); files of
 older runs with `length` instead of `steps` read the same. Training episodes (stochastic policy) are drawn as faint
 points with a rolling mean (CoT: median) over `--window` episodes, deterministic evaluations as markers. CoT is only
 defined for episodes that moved forward (a blank cell otherwise); the others are left out of its panel (their count
@@ -22,8 +22,8 @@ import numpy as np
 from absl import flags
 
 from laelaps_dmc import cli
-from laelaps_dmc import metrics as metrics_lib
-from laelaps_dmc.run_log import METRICS_FILE, RENAMED_COLUMNS
+from laelaps_dmc.env import metrics as metrics_lib
+from laelaps_dmc.learning.run_log import METRICS_FILE, RENAMED_COLUMNS
 
 COT = "cost_of_transport"
 

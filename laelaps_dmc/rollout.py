@@ -12,7 +12,7 @@ the qpos).
 Library use (notebooks, evaluation tools):
 
     from laelaps_dmc import suite
-    from laelaps_dmc.policy import make_policy
+    from laelaps_dmc.learning.policy import make_policy
     from laelaps_dmc.rollout import render_episode
     env = suite.load("laelaps", "trot", task_kwargs={"random": 0})
     result = render_episode(env, make_policy("nominal", env), seconds=2, fps=30)
@@ -266,7 +266,7 @@ def render_episode(env, policy: Policy, seconds: Optional[float] = 2.0, fps: flo
 
     Args:
       env: a `LaelapsEnvironment` (from `laelaps_dmc.suite.load`).
-      policy: callable observation dict -> action (12,); see `laelaps_dmc.policy.make_policy`.
+      policy: callable observation dict -> action (12,); see `laelaps_dmc.learning.policy.make_policy`.
       seconds: simulated time to run [s]; rounded up to whole agent steps (0.5 s). None runs to the episode end.
         The episode may end earlier (fall, goal, time limit): then `ended_early` is True and there are fewer frames.
       fps: frames per simulated second; `round(seconds * fps)` frames at t = 0, 1/fps, ...
@@ -493,7 +493,7 @@ def _check_flags(f):
 
 def summary_line(task_metrics) -> str:
     """The episode's numbers after the last step, named and with units from the metric schema."""
-    from laelaps_dmc import metrics as metrics_lib
+    from laelaps_dmc.env import metrics as metrics_lib
     record = metrics_lib.episode_record(task_metrics, 0.0, 0)
     parts = []
     for name in ("distance", "energy_total", "cost_of_transport", "speed", "max_abs_yaw", "lateral_position",
@@ -506,7 +506,8 @@ def summary_line(task_metrics) -> str:
 
 def run(f) -> int:
     """The tool on parsed flag values `f`."""
-    from laelaps_dmc import policy as policy_lib, suite
+    from laelaps_dmc.learning import policy as policy_lib
+    from laelaps_dmc import suite
     _check_flags(f)
     output = f.output if (f.output is not None or f.frames is not None) else "rollout.mp4"
     task_kwargs = {"random": f.seed, **cli.json_dict("task_kwargs", f.task_kwargs)}

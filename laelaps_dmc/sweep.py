@@ -52,7 +52,9 @@ from typing import Any, Callable, Dict, List, Optional, Sequence
 
 from absl import flags
 
-from laelaps_dmc import checkpoints, cli, config as config_lib, rewards, suite
+from laelaps_dmc.learning import checkpoints
+from laelaps_dmc import cli, config as config_lib, suite
+from laelaps_dmc.env import rewards
 
 TASKS = suite.TASKS_BY_DOMAIN[suite.DOMAIN]
 SWEEP_FILE, RESULTS_FILE, TRIALS_DIR, RAY_DIR = "sweep.json", "results.csv", "trials", "ray_results"
@@ -580,7 +582,7 @@ def run_tune(specs: Sequence[Dict[str, Any]], logdir: str, cpus_per_trial: int, 
 
 def define_flags(fv: flags.FlagValues = flags.FLAGS) -> None:
     """Defines the tool's flags on `fv` (the global FLAGS when run as a module; a fresh FlagValues in tests)."""
-    from laelaps_dmc.learners import LEARNERS
+    from laelaps_dmc.learning.learners import LEARNERS
     flags.DEFINE_list("tasks", ["trot_energy"], f"comma-separated task names ({', '.join(TASKS)})", flag_values=fv)
     flags.DEFINE_list("seeds", ["0"], "comma-separated training seeds (integers >= 0)", flag_values=fv)
     flags.DEFINE_enum("algo", None, list(LEARNERS), "learning algorithm of every trial (default: the preset's, else "

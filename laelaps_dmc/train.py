@@ -9,9 +9,9 @@ Every flag is a field of `laelaps_dmc.config.RunConfig` or `LearnerConfig`, with
 
 Outputs under --logdir:
   config.json     the RunConfig (config_version 2), library versions, git commit, the resumes
-  metrics.csv     one row per episode, per update block, per evaluation and per resume (`laelaps_dmc.run_log`)
+  metrics.csv     one row per episode, per update block, per evaluation and per resume (`laelaps_dmc.learning.run_log`)
   events.*        TensorBoard scalars, only when `tensorboard` is installed
-  checkpoint.pt   the learner's state, counters, RNG states and the replay buffer's state (`laelaps_dmc.checkpoints`),
+  checkpoint.pt   the learner's state, counters, RNG states and the replay buffer's state (`laelaps_dmc.learning.checkpoints`),
                   written atomically
   policy.pt       the actor alone, for `laelaps_dmc.load_policy`, with the mujoco / dm-control versions it ran with
   best_policy.pt  the actor of the best evaluation so far by --keep_best (same format, plus its "evaluation")
@@ -36,14 +36,15 @@ import numpy as np
 import torch
 from absl import flags
 
-from laelaps_dmc import checkpoints, cli, config as config_lib, suite, versions as versions_lib
-from laelaps_dmc.checkpoints import CheckpointError
+from laelaps_dmc.learning import checkpoints
+from laelaps_dmc import cli, config as config_lib, suite, versions as versions_lib
+from laelaps_dmc.learning.checkpoints import CheckpointError
 from laelaps_dmc.config import LearnerConfig, RunConfig
 
 TASKS = suite.TASKS_BY_DOMAIN[suite.DOMAIN]
 CONFIG_FILE, CHECKPOINT_FILE, POLICY_FILE, REPLAY_DIR = "config.json", "checkpoint.pt", "policy.pt", "replay_buffer"
 BEST_POLICY_FILE = "best_policy.pt"
-#: Kept for callers of the earlier API: the checkpoint helpers live in `laelaps_dmc.checkpoints`.
+#: Kept for callers of the earlier API: the checkpoint helpers live in `laelaps_dmc.learning.checkpoints`.
 TrainError = CheckpointError
 load_checkpoint, check_checkpoint = checkpoints.load_checkpoint, checkpoints.check_checkpoint
 
@@ -62,7 +63,7 @@ _JSON_FIELDS = ("task_kwargs", "environment_kwargs")
 
 def define_flags(fv: flags.FlagValues = flags.FLAGS) -> None:
     """Defines the tool's flags on `fv` (the global FLAGS when run as a module; a fresh FlagValues in tests)."""
-    from laelaps_dmc.learners import LEARNERS
+    from laelaps_dmc.learning.learners import LEARNERS
     _ENUMS["algo"] = tuple(LEARNERS)
     docs = {**config_lib.field_docs(RunConfig), **config_lib.field_docs(LearnerConfig)}
     defaults = config_lib.flat_fields(RunConfig())
@@ -116,7 +117,7 @@ def config_from_flags(fv: flags.FlagValues = flags.FLAGS):
 
 def algorithm_defaults(algo: str, explicit) -> Dict[str, Any]:
     """The algorithm's own defaults (`learners.LEARNERS[algo].DEFAULTS`) for the fields not given explicitly."""
-    from laelaps_dmc.learners import LEARNERS
+    from laelaps_dmc.learning.learners import LEARNERS
     return {k: v for k, v in LEARNERS[algo].DEFAULTS.items() if k not in explicit}
 
 
@@ -197,7 +198,7 @@ def resolve_logdir(requested: RunConfig, resume: bool, explicit=()):
 
 def _provenance(cfg: RunConfig, saved_json, learner, env_info) -> Dict[str, Any]:
     """config.json: the RunConfig plus what the run needs to be reproduced and its policy rebuilt."""
-    from laelaps_dmc import torchrl_env
+    from laelaps_dmc.learning import torchrl_env
     out = cfg.to_dict()
     out.update(env_info)
     out.update(learner.describe())
@@ -272,7 +273,7 @@ class Run:
             self.stats["best_eval"] = on_disk
 
     def policy_file(self):
-        from laelaps_dmc import policy as policy_lib
+        from laelaps_dmc.learning import policy as policy_lib
         info = self.env_info
         return policy_lib.policy_data(
             task_name=self.cfg.task, obs_dim=info["obs_dim"], action_dim=info["action_dim"],
@@ -293,7 +294,7 @@ class Run:
         checkpoints.save_checkpoint(self.path(CHECKPOINT_FILE), data)
 
     def add_batch(self, batch):
-        from laelaps_dmc import agent as agent_lib, run_log
+        from laelaps_dmc.learning import agent as agent_lib, run_log
         n = batch.numel()
         self.counters["step"] += n
         self.counters["batches"] += 1
@@ -384,7 +385,7 @@ def _best_evaluation(path: str) -> Optional[Dict[str, Any]]:
 def evaluate(env, policy, episodes: int) -> Dict[str, float]:
     """Deterministic episodes (the TanhNormal's tanh(mean)); the means of their episode records."""
     from torchrl.envs.utils import ExplorationType, set_exploration_type
-    from laelaps_dmc import run_log
+    from laelaps_dmc.learning import run_log
     rows = []
     with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
         for _ in range(episodes):
@@ -421,7 +422,7 @@ def _seed_everything(seed: int):
 
 def env_arguments(cfg: RunConfig) -> Dict[str, Any]:
     """`torchrl_env.make_env` keyword arguments of the run: task and environment kwargs, the action prior [m]."""
-    from laelaps_dmc import action_prior
+    from laelaps_dmc.learning import action_prior
     try:
         task = suite.build_task(cfg.task, **cfg.task_kwargs)
     except (TypeError, ValueError) as e:
@@ -437,7 +438,7 @@ def env_arguments(cfg: RunConfig) -> Dict[str, Any]:
 
 def _build(cfg: RunConfig, ckpt, saved_json):
     """The eval env, learner, replay buffer, log and `Run` of a (fresh or resumed) run."""
-    from laelaps_dmc import agent as agent_lib, learners, run_log, torchrl_env
+    from laelaps_dmc.learning import agent as agent_lib, learners, run_log, torchrl_env
     env_kwargs = env_arguments(cfg)
     try:
         eval_env = torchrl_env.make_env(cfg.task, cfg.seed + 10_000, **env_kwargs)
@@ -562,7 +563,7 @@ class _TrainClock:
 
 def _loop(run: Run) -> bool:
     """Collect, store, learn, evaluate and checkpoint until --total_steps or a stop signal. True when stopped."""
-    from laelaps_dmc import agent as agent_lib
+    from laelaps_dmc.learning import agent as agent_lib
     cfg, counters = run.cfg, run.counters
     env_kwargs = env_arguments(cfg)
     learning_starts = cfg.learner.learning_starts
@@ -570,7 +571,7 @@ def _loop(run: Run) -> bool:
     seed, random_frames = cfg.seed + 1000 * counters["resumes"], max(0, learning_starts - counters["step"])
     if cfg.backend == "mjx":
         try:
-            from laelaps_dmc.mjx_torchrl import make_mjx_collector
+            from laelaps_dmc.mjx.backend.torchrl_env import make_mjx_collector
             collector = make_mjx_collector(
                 cfg.task, run.learner.policy, num_envs=cfg.num_envs, frames_per_batch=cfg.frames_per_batch,
                 init_random_frames=random_frames, seed=seed, device=cfg.device, task_kwargs=cfg.task_kwargs,

@@ -40,9 +40,10 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 import numpy as np  # noqa: E402
 from absl import flags  # noqa: E402
 
-from laelaps_dmc import cli, metrics, suite  # noqa: E402
-from laelaps_dmc.robot import LEGS  # noqa: E402
-from laelaps_dmc.controller import ACTION_LOWER_PER_LEG, ACTION_UPPER_PER_LEG  # noqa: E402
+from laelaps_dmc import cli, suite  # noqa: E402
+from laelaps_dmc.env import metrics
+from laelaps_dmc.env.robot import LEGS  # noqa: E402
+from laelaps_dmc.control.controller import ACTION_LOWER_PER_LEG, ACTION_UPPER_PER_LEG  # noqa: E402
 
 #: Legs (indices into LEGS = RF, RH, LF, LH) that share one (x0, y0, a) in each search space.
 SPACES = {

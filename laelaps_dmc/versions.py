@@ -6,7 +6,7 @@
 
 A policy's numbers (distance, CoT, the evaluation files next to it) come from the simulation, so another MuJoCo or
 dm_control can change them even with the same weights and seed. A recorded "versions" entry is the one config.json
-keeps (`laelaps_dmc.train`) and policy.pt keeps (`laelaps_dmc.policy.policy_data`): package name -> version string;
+keeps (`laelaps_dmc.train`) and policy.pt keeps (`laelaps_dmc.learning.policy.policy_data`): package name -> version string;
 only mujoco and dm-control are compared (torch, numpy, ... do not change the physics).
 
 The warning is a `VersionMismatchWarning` (a UserWarning): Python's default filter shows a message once per process,

@@ -188,7 +188,7 @@ def launch(playback_factory: Callable[[Optional[Callable[[], None]]], PolicyPlay
 
 def summary(playback: PolicyPlayback) -> str:
     """One line: simulated time [s], agent steps, and the task's episode metrics so far."""
-    from laelaps_dmc.metrics import COT_UNDEFINED
+    from laelaps_dmc.env.metrics import COT_UNDEFINED
     env = playback.environment
     metrics = env.task.metrics
     parts = [f"{env.physics.data.time:.1f} s simulated", f"{playback.agent_steps} agent steps"]
@@ -237,7 +237,7 @@ def make_env_and_policy(task: str, policy_spec: str, seed: int, task_kwargs: dic
     """The environment (`suite.load`) and the policy (`policy.make_policy`: nominal, random, constant:PATH.json or a
     policy.pt path). Raises ValueError / FileNotFoundError naming the bad task, kwargs or policy."""
     from laelaps_dmc import suite
-    from laelaps_dmc.policy import make_policy
+    from laelaps_dmc.learning.policy import make_policy
     env = suite.load(suite.DOMAIN, task, task_kwargs=task_kwargs)
     return env, make_policy(policy_spec, env, seed=seed)
 

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from laelaps_dmc import controller, kinematics
-from laelaps_dmc.planner import TrotPlanner
+from laelaps_dmc.control import controller, kinematics
+from laelaps_dmc.control.planner import TrotPlanner
 
 LIMIT = np.array([70.21, 109.76] * 4)
 

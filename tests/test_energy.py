@@ -3,7 +3,8 @@
 import numpy as np
 import pytest
 
-from laelaps_dmc import energy, metrics
+from laelaps_dmc.control import energy
+from laelaps_dmc.env import metrics
 
 
 def test_simpson_is_exact_for_a_cubic():

@@ -8,9 +8,10 @@ import numpy as np
 import pytest
 from absl import flags
 
-from laelaps_dmc import cli, evaluate, metrics, statistics
-from laelaps_dmc import policy as policy_lib
-from laelaps_dmc.controller import NOMINAL_LEG_ACTION
+from laelaps_dmc import cli, evaluate, statistics
+from laelaps_dmc.env import metrics
+from laelaps_dmc.learning import policy as policy_lib
+from laelaps_dmc.control.controller import NOMINAL_LEG_ACTION
 
 #: 2 agent steps per episode.
 SHORT = {"time_limit": 1.0}
@@ -72,7 +73,7 @@ def test_constant_policy_file_runs_exactly_like_the_same_action(tmp_path):
 def test_bad_constant_files_are_refused_with_the_reason(tmp_path, content, match):
     path = tmp_path / "bad.json"
     path.write_text(content)
-    from laelaps_dmc.controller import ACTION_LOWER, ACTION_UPPER
+    from laelaps_dmc.control.controller import ACTION_LOWER, ACTION_UPPER
     with pytest.raises(ValueError, match=match):
         policy_lib.check_policy_spec(f"constant:{path}", ACTION_LOWER, ACTION_UPPER)
     with pytest.raises(FileNotFoundError, match="missing.json"):

@@ -16,8 +16,8 @@ onnx = pytest.importorskip("onnx")
 ort = pytest.importorskip("onnxruntime")
 
 from laelaps_dmc import cli, export, load_policy, suite  # noqa: E402
-from laelaps_dmc.observations import flatten_observation  # noqa: E402
-from laelaps_dmc.policy import build_mlp, policy_data  # noqa: E402
+from laelaps_dmc.env.observations import flatten_observation  # noqa: E402
+from laelaps_dmc.learning.policy import build_mlp, policy_data  # noqa: E402
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 SHIPPED = os.path.join(ROOT, "agents", "trot_energy", "policy.pt")

@@ -3,7 +3,7 @@
 import os
 import re
 
-from laelaps_dmc import rewards
+from laelaps_dmc.env import rewards
 
 DOC = os.path.join(os.path.dirname(__file__), os.pardir, "docs", "extending.md")
 

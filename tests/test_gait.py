@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from laelaps_dmc import gait, suite
-from laelaps_dmc.controller import NOMINAL_LEG_ACTION
-from laelaps_dmc.robot import LEGS
+from laelaps_dmc.control.controller import NOMINAL_LEG_ACTION
+from laelaps_dmc.env.robot import LEGS
 
 #: The nominal action before issue 10: its hind legs touch down about a quarter cycle ahead of the fore legs.
 OLD_NOMINAL_LEG_ACTION = (-0.04, -0.52, 0.06)

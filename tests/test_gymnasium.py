@@ -17,7 +17,7 @@ from gymnasium.utils.env_checker import check_env  # noqa: E402
 
 import laelaps_dmc  # noqa: E402,F401  (registers the ids)
 from laelaps_dmc import gymnasium_envs, load_policy, suite  # noqa: E402
-from laelaps_dmc.observations import flatten_observation  # noqa: E402
+from laelaps_dmc.env.observations import flatten_observation  # noqa: E402
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 

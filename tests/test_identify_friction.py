@@ -11,7 +11,7 @@ import pytest
 from absl import flags
 
 from laelaps_dmc import cli
-from laelaps_dmc import drivetrain as drivetrain_lib
+from laelaps_dmc.control import drivetrain as drivetrain_lib
 from laelaps_dmc import identify_friction as idf
 from laelaps_dmc import suite
 

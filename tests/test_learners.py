@@ -11,9 +11,10 @@ import numpy as np
 import pytest
 import torch
 
-from laelaps_dmc import action_prior, load_policy, suite
-from laelaps_dmc import policy as policy_lib
-from laelaps_dmc import torchrl_env
+from laelaps_dmc.learning import action_prior
+from laelaps_dmc import load_policy, suite
+from laelaps_dmc.learning import policy as policy_lib
+from laelaps_dmc.learning import torchrl_env
 
 TINY = ["--task_kwargs", json.dumps({"time_limit": 5.0}), "--learning_starts", "20", "--buffer_size", "400",
         "--batch_size", "32", "--eval_episodes", "1", "--eval_every", "0", "--noprogress"]
@@ -171,7 +172,7 @@ def test_a_wall_clock_budget_stops_the_run_with_its_final_evaluation(tmp_path):
 
 @pytest.mark.parametrize("algo", ["sac", "crossq"])
 def test_a_shrunk_actor_init_starts_the_untrained_policy_at_the_tuned_gait(algo):
-    from laelaps_dmc import learners
+    from laelaps_dmc.learning import learners
     from laelaps_dmc.config import LearnerConfig
     spec = suite.load("laelaps", "trot_energy").action_spec()
     prior = action_prior.resolve("tuned", spec.minimum, spec.maximum)
@@ -202,7 +203,7 @@ def test_a_shrunk_actor_init_starts_the_untrained_policy_at_the_tuned_gait(algo)
 
 @pytest.mark.parametrize("algo", ["sac", "crossq"])
 def test_actor_warmup_updates_train_the_critics_alone_first(algo):
-    from laelaps_dmc import agent as agent_lib, learners
+    from laelaps_dmc.learning import agent as agent_lib, learners
     from laelaps_dmc.config import LearnerConfig
     env = torchrl_env.make_env("trot_energy", 0)
     learner = learners.make_learner(LearnerConfig(algo=algo, actor_warmup_updates=4, batch_size=16), env)
@@ -240,7 +241,7 @@ def test_the_sample_efficient_preset_is_the_benchmarked_configuration():
 
 @pytest.mark.parametrize("algo", ["sac", "crossq"])
 def test_prior_weight_pulls_the_deterministic_action_toward_the_prior(algo):
-    from laelaps_dmc import agent as agent_lib, learners
+    from laelaps_dmc.learning import agent as agent_lib, learners
     from laelaps_dmc.config import LearnerConfig
     env = torchrl_env.make_env("trot_energy", 0)
     buffer = agent_lib.make_replay_buffer(64, 32)

@@ -5,7 +5,7 @@ import os
 
 import pytest
 
-from laelaps_dmc import metrics
+from laelaps_dmc.env import metrics
 
 
 def test_every_name_has_one_entry_with_a_unit_and_a_meaning():

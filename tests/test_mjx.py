@@ -27,11 +27,13 @@ import jax.numpy as jnp  # noqa: E402
 import mujoco  # noqa: E402
 import torch  # noqa: E402
 
-from laelaps_dmc import energy as energy_lib  # noqa: E402
-from laelaps_dmc import kinematics, observations, rewards, suite  # noqa: E402
-from laelaps_dmc import mjx as lmjx  # noqa: E402
-from laelaps_dmc.controller import ACTION_LOWER, ACTION_UPPER, TrotController, pv_torque  # noqa: E402
-from laelaps_dmc.robot import quat_to_rpy  # noqa: E402
+from laelaps_dmc.control import energy as energy_lib  # noqa: E402
+from laelaps_dmc.control import kinematics  # noqa: E402
+from laelaps_dmc.env import observations, rewards
+from laelaps_dmc import suite
+from laelaps_dmc.mjx.backend.backend import backend as lmjx  # noqa: E402
+from laelaps_dmc.control.controller import ACTION_LOWER, ACTION_UPPER, TrotController, pv_torque  # noqa: E402
+from laelaps_dmc.env.robot import quat_to_rpy  # noqa: E402
 
 N = 4
 RTOL = 5e-4
@@ -243,9 +245,9 @@ def test_a_batch_of_four_stays_independent(batch):
 
 
 def test_torchrl_env_is_a_drop_in_with_per_environment_resets():
-    from laelaps_dmc import metrics as metrics_lib
-    from laelaps_dmc import mjx_torchrl
-    from laelaps_dmc.torchrl_env import make_env
+    from laelaps_dmc.env import metrics as metrics_lib
+    from laelaps_dmc.mjx.backend.backend import torchrl_env as mjx_torchrl
+    from laelaps_dmc.learning.torchrl_env import make_env
     env = mjx_torchrl.make_mjx_env("trot_energy", N, seed=0, float64=True)
     reference = make_env("trot_energy", 0)
     assert env.batch_size == torch.Size([N])
@@ -273,10 +275,10 @@ def test_torchrl_env_is_a_drop_in_with_per_environment_resets():
 
 
 def test_collector_and_sac_learner_write_a_usable_policy(tmp_path):
-    from laelaps_dmc import checkpoints, learners, policy as policy_lib, torchrl_env
-    from laelaps_dmc.agent import REPLAY_KEYS, make_replay_buffer
+    from laelaps_dmc.learning import checkpoints, learners, policy as policy_lib, torchrl_env
+    from laelaps_dmc.learning.agent import REPLAY_KEYS, make_replay_buffer
     from laelaps_dmc.config import LearnerConfig
-    from laelaps_dmc.mjx_torchrl import make_mjx_collector
+    from laelaps_dmc.mjx.backend.torchrl_env import make_mjx_collector
     eval_env = torchrl_env.make_env("trot_energy", 10_000)
     config = LearnerConfig(batch_size=4, buffer_size=64, hidden_sizes=(16, 16), learning_starts=0)
     learner = learners.make_learner(config, eval_env)
@@ -312,7 +314,8 @@ def test_collector_and_sac_learner_write_a_usable_policy(tmp_path):
 
 
 def test_train_with_the_mjx_backend(tmp_path):
-    from laelaps_dmc import config as config_lib, policy as policy_lib, train
+    from laelaps_dmc import config as config_lib, train
+    from laelaps_dmc.learning import policy as policy_lib
     fields = {f for f in config_lib.RUN_FIELDS}
     if not {"backend", "num_envs"} <= fields:
         pytest.skip("RunConfig has no backend / num_envs fields yet (the lead wires --backend mjx into train.py)")

@@ -7,8 +7,10 @@ from absl.testing import absltest
 from dm_env import test_utils
 from torchrl.envs.utils import check_env_specs
 
-from laelaps_dmc import arenas, controller, energy, scene, suite
-from laelaps_dmc.torchrl_env import make_env
+from laelaps_dmc.env import arenas, scene
+from laelaps_dmc.control import controller, energy
+from laelaps_dmc import suite
+from laelaps_dmc.learning.torchrl_env import make_env
 
 NEW_TASKS = ("trot_energy_gains", "slope_trot_energy", "rough_trot_energy")
 DEFAULT_SLOPE = arenas.Slope().slope

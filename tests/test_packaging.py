@@ -18,11 +18,11 @@ def test_wheel_contains_the_mjcf(tmp_path):
     wheel = next(tmp_path.glob("laelaps_dmc-*.whl"))
     names = zipfile.ZipFile(wheel).namelist()
     assert "laelaps_dmc/assets/laelaps.xml" in names
-    assert "laelaps_dmc/robot.py" in names
+    assert "laelaps_dmc/env/robot.py" in names
 
 
 def test_asset_path_finds_the_model():
-    from laelaps_dmc.robot import asset_path
+    from laelaps_dmc.env.robot import asset_path
     assert Path(asset_path("laelaps.xml")).is_file()
     with pytest.raises(FileNotFoundError, match="no_such.xml"):
         asset_path("no_such.xml")

@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from laelaps_dmc import kinematics
-from laelaps_dmc.planner import TrotPlanner
-from laelaps_dmc.robot import LEGS
+from laelaps_dmc.control import kinematics
+from laelaps_dmc.control.planner import TrotPlanner
+from laelaps_dmc.env.robot import LEGS
 
 RF, RH, LF, LH = (LEGS.index(leg) for leg in ("RF", "RH", "LF", "LH"))
 X0, Y0, A = 0.01, -0.5, 0.05
@@ -121,7 +121,7 @@ def test_joint_velocities_invert_the_jacobian():
 
 def test_model_toe_site_matches_forward_kinematics():
     from dm_control import composer, mjcf
-    from laelaps_dmc.robot import Laelaps
+    from laelaps_dmc.env.robot import Laelaps
     robot = Laelaps()
     arena = composer.Arena()
     arena.attach(robot)

@@ -10,8 +10,8 @@ import pytest
 from absl import flags
 
 from laelaps_dmc import cli, plot_training
-from laelaps_dmc import metrics as metrics_lib
-from laelaps_dmc.run_log import csv_columns
+from laelaps_dmc.env import metrics as metrics_lib
+from laelaps_dmc.learning.run_log import csv_columns
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 

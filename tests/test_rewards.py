@@ -4,8 +4,8 @@ import dataclasses
 
 import pytest
 
-from laelaps_dmc import rewards
-from laelaps_dmc.rewards import RewardWeights, StepRecord
+from laelaps_dmc.env import rewards
+from laelaps_dmc.env.rewards import RewardWeights, StepRecord
 
 W = RewardWeights()  # the paper's weights: w_x 35, w_y 15, w_en 3e-4; w_acc 2.5e-7; eps 0.05
 STEP = StepRecord(e_act=40.0, e_el=20.0, joint_accel_integral=2.0e6, dx=0.1, abs_y_prev=0.02, abs_y_now=0.03,

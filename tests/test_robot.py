@@ -7,10 +7,10 @@ import numpy as np
 import pytest
 from dm_control import composer, mjcf
 
-from laelaps_dmc import drivetrain as drivetrain_lib
+from laelaps_dmc.control import drivetrain as drivetrain_lib
 from laelaps_dmc import suite
-from laelaps_dmc.arenas import Floor, Treadmill
-from laelaps_dmc.robot import LEGS, Laelaps
+from laelaps_dmc.env.arenas import Floor, Treadmill
+from laelaps_dmc.env.robot import LEGS, Laelaps
 
 STANCE = np.tile([0.0, -0.55, 0.0], 4)  # a = 0: the planner holds each toe 0.55 m below its hip
 
@@ -212,7 +212,7 @@ def test_treadmill_carries_a_still_robot_backwards_at_belt_speed():
 
 @pytest.mark.parametrize("arena_cls", [Floor, Treadmill])
 def test_compiles_in_a_composer_environment_and_renders_offscreen(arena_cls):
-    from laelaps_dmc.tasks import Trot
+    from laelaps_dmc.env.tasks import Trot
     env = composer.Environment(Trot(arena=arena_cls()), recompile_mjcf_every_episode=False)
     env.reset()
     for camera in ("laelaps/tracking", "laelaps/front", "top_camera"):  # the arena is the root: no prefix

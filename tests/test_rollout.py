@@ -14,7 +14,7 @@ import pytest  # noqa: E402
 from absl import flags  # noqa: E402
 
 from laelaps_dmc import cli  # noqa: E402
-from laelaps_dmc import policy as policy_lib  # noqa: E402
+from laelaps_dmc.learning import policy as policy_lib  # noqa: E402
 from laelaps_dmc import rollout, suite  # noqa: E402
 
 W, H = 64, 48

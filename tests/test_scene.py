@@ -4,9 +4,11 @@ import mujoco
 import numpy as np
 import pytest
 
-from laelaps_dmc import controller, scene, suite
-from laelaps_dmc.planner import TrotPlanner
-from laelaps_dmc.robot import LEGS, asset_path
+from laelaps_dmc.control import controller
+from laelaps_dmc.env import scene
+from laelaps_dmc import suite
+from laelaps_dmc.control.planner import TrotPlanner
+from laelaps_dmc.env.robot import LEGS, asset_path
 
 OPTION_FIELDS = ("timestep", "integrator", "cone", "solver", "iterations", "tolerance", "noslip_iterations")
 

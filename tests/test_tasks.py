@@ -5,8 +5,9 @@ import numpy as np
 import pytest
 from dm_control.viewer import runtime
 
-from laelaps_dmc import energy, suite
-from laelaps_dmc.observations import IMU_KEYS, flatten_observation
+from laelaps_dmc.control import energy
+from laelaps_dmc import suite
+from laelaps_dmc.env.observations import IMU_KEYS, flatten_observation
 
 
 def _env(task="trot_energy", seed=0, **kwargs):
@@ -71,7 +72,7 @@ def test_fast_path_gives_the_per_substep_trajectory():
 
 
 def test_metrics_have_the_same_keys_after_reset_and_after_a_step():
-    from laelaps_dmc import metrics
+    from laelaps_dmc.env import metrics
     env = _env()
     keys = env.task.metric_keys
     assert keys == metrics.TASK_METRIC_KEYS + ("reward_x", "reward_y", "reward_energy")
@@ -259,7 +260,7 @@ def test_viewer_runtime_drives_the_environment_without_a_display():
 
 def test_cost_of_transport_is_never_nan():
     """Before any progress, and when the robot walks backward, the CoT metric reads the documented -1.0."""
-    from laelaps_dmc.metrics import COT_UNDEFINED
+    from laelaps_dmc.env.metrics import COT_UNDEFINED
     env = _env("trot", task_kwargs={"dir_leg": 1})  # the planner walks the toes backward
     assert env.task.metrics["cost_of_transport"] == COT_UNDEFINED
     for _ in range(4):

@@ -7,11 +7,12 @@ import pytest
 import torch
 from torchrl.envs.utils import ExplorationType, check_env_specs, set_exploration_type
 
-from laelaps_dmc import agent, checkpoints, load_policy, suite
-from laelaps_dmc import policy as policy_lib
-from laelaps_dmc import torchrl_env
-from laelaps_dmc.observations import IMU_KEYS, flatten_observation
-from laelaps_dmc.torchrl_env import METRICS_KEY, make_env
+from laelaps_dmc.learning import agent, checkpoints
+from laelaps_dmc import load_policy, suite
+from laelaps_dmc.learning import policy as policy_lib
+from laelaps_dmc.learning import torchrl_env
+from laelaps_dmc.env.observations import IMU_KEYS, flatten_observation
+from laelaps_dmc.learning.torchrl_env import METRICS_KEY, make_env
 
 SHORT = {"time_limit": 2.0}  # 4 agent steps
 

@@ -22,7 +22,7 @@ import torch
 from absl import flags
 
 from laelaps_dmc import cli, config as config_lib, load_policy, suite, train, versions
-from laelaps_dmc.observations import flatten_observation
+from laelaps_dmc.env.observations import flatten_observation
 
 TINY = ["--task_kwargs", json.dumps({"time_limit": 5.0}), "--learning_starts", "50", "--buffer_size", "1000",
         "--eval_episodes", "1", "--progress=false"]

@@ -9,7 +9,7 @@ import pytest
 from absl import flags
 
 from laelaps_dmc import cli, tune_gait
-from laelaps_dmc.controller import ACTION_LOWER_PER_LEG, ACTION_UPPER_PER_LEG
+from laelaps_dmc.control.controller import ACTION_LOWER_PER_LEG, ACTION_UPPER_PER_LEG
 
 #: 2 agent steps per episode: the tiny searches below cost a few seconds.
 SHORT = '{"time_limit": 1.0}'

@@ -14,7 +14,7 @@ import pytest
 import torch
 
 from laelaps_dmc import load_policy, versions
-from laelaps_dmc.policy import build_mlp, policy_data
+from laelaps_dmc.learning.policy import build_mlp, policy_data
 
 OLD = "0.0.0"
 

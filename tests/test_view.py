@@ -16,7 +16,8 @@ import numpy as np
 import pytest
 from dm_control.viewer import runtime
 
-from laelaps_dmc import load_policy, policy as policy_lib, suite, view
+from laelaps_dmc import load_policy, suite, view
+from laelaps_dmc.learning import policy as policy_lib
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 SHIPPED = os.path.join(ROOT, "agents", "trot_energy", "policy.pt")

@@ -13,7 +13,7 @@ from typing import Dict, Tuple
 
 import numpy as np
 
-from laelaps_dmc.robot import asset_path
+from laelaps_dmc.env.robot import asset_path
 
 SCENE_FILE = "scene.xml"
 HOME_KEY = "home"

@@ -2,7 +2,7 @@
 
 Naming: an unprefixed name is an *episode* quantity, accumulated from the episode start up to now (`distance`,
 `energy_total`, `cost_of_transport`, ...); a `step_` name is the value of the last agent step alone; `reward` and
-`reward_<channel>` are the last step's reward and its named channels (see `laelaps_dmc.rewards`). So
+`reward_<channel>` are the last step's reward and its named channels (see `laelaps_dmc.env.rewards`). So
 `env.task.metrics` after an episode's last step *is* that episode's record, and each name means one thing in the
 task metrics, the training CSV, `evaluate`'s report.json and `rollout`'s summary.
 
@@ -17,8 +17,7 @@ import dataclasses
 import math
 from typing import Any, Dict, Mapping, Optional
 
-#: The task metric `cost_of_transport` when the episode's net distance is <= 0 (CoT undefined).
-COT_UNDEFINED = -1.0
+from laelaps_dmc.control.energy import COT_UNDEFINED  # noqa: F401  (part of the schema, defined with the CoT)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -89,7 +88,7 @@ def describe(name: str) -> Metric:
         return _BY_NAME[name]
     if name.startswith(REWARD_CHANNEL_PREFIX):
         return Metric(name, "1", f"channel {name[len(REWARD_CHANNEL_PREFIX):]!r} of the last step's reward "
-                      "(laelaps_dmc.rewards)")
+                      "(laelaps_dmc.env.rewards)")
     raise KeyError(f"unknown metric {name!r}; known metrics: {sorted(_BY_NAME)} and reward_<channel>")
 
 

@@ -9,12 +9,8 @@ import numpy as np
 from dm_control import composer, mjcf
 from dm_control.composer.observation import observable
 
-from laelaps_dmc import drivetrain as drivetrain_lib
-
-#: Leg names, in the order of the paper's action vector (eq. 10).
-LEGS = ("RF", "RH", "LF", "LH")
-#: Joint type of each actuator, in actuator order (per leg: hip, then knee).
-ACTUATOR_JOINT_TYPES = ("hip", "knee") * len(LEGS)
+from laelaps_dmc.control import drivetrain as drivetrain_lib
+from laelaps_dmc.control.legs import ACTUATOR_JOINT_TYPES, LEGS  # noqa: F401  (the Entity's names, re-exported)
 
 #: Default ankle-spring preload [N]: the Misumi extension spring's initial tension (docs/sources.md, Ankle spring).
 ANKLE_PRELOAD = 123.6
@@ -30,7 +26,7 @@ def asset_path(filename: str = "laelaps.xml") -> str:
             return os.fspath(path)
     except ModuleNotFoundError:
         pass
-    path = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "assets", filename)
+    path = os.path.join(os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)))), "assets", filename)
     if not os.path.isfile(path):
         raise FileNotFoundError(f"Laelaps asset {filename!r} not found (looked in the laelaps_dmc.assets package and {path})")
     return path

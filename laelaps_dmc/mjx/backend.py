@@ -8,8 +8,8 @@ one `jax.jit`-compiled program advances a whole batch:
       -> `jax.lax.scan` over the 250 ticks: the PV law with its saturation (`pv_torque`), ctrl, 10 x `mjx.step`,
          the energy sample (tau, qdot at the tick's start) and the IMU sample (every `observation_period`)
       -> `step_energies`: Simpson's rule over the 251 samples, eq. (6), the joint-acceleration integral
-      -> `StepRecord` -> the reward variants of `laelaps_dmc.rewards` (`JAX_REWARDS`, one per registry entry)
-      -> termination (fall, goal, time limit), the task metrics (`laelaps_dmc.metrics`), the eq. (11) history.
+      -> `StepRecord` -> the reward variants of `laelaps_dmc.env.rewards` (`JAX_REWARDS`, one per registry entry)
+      -> termination (fall, goal, time limit), the task metrics (`laelaps_dmc.env.metrics`), the eq. (11) history.
 
 The model is `assets/scene.xml` (robot + floor, the one copy of the solver options) with the suite's drivetrain,
 ankle preload and total mass applied the way `robot.Laelaps` applies them (`build_model`); a test compares its
@@ -39,15 +39,16 @@ try:
     import jax.numpy as jnp
     from mujoco import mjx as _mjx
 except ImportError as e:  # pragma: no cover - exercised only without the extra
-    raise ImportError("laelaps_dmc.mjx needs jax and mujoco-mjx: pip install 'laelaps_dmc[mjx]' "
+    raise ImportError("laelaps_dmc.mjx.backend needs jax and mujoco-mjx: pip install 'laelaps_dmc[mjx]' "
                       f"(import failed: {e})") from e
 
-from laelaps_dmc import drivetrain as drivetrain_lib
-from laelaps_dmc import kinematics, metrics as metrics_lib, rewards, scene, suite
-from laelaps_dmc.config import TaskConfig
-from laelaps_dmc.controller import ACTION_LOWER, ACTION_UPPER, NOMINAL_LEG_ACTION, per_actuator
-from laelaps_dmc.energy import GRAVITY
-from laelaps_dmc.robot import ACTUATOR_JOINT_TYPES, ANKLE_PRELOAD, LEGS, TOTAL_MASS, Laelaps, asset_path
+from laelaps_dmc.control import drivetrain as drivetrain_lib
+from laelaps_dmc.control import kinematics
+from laelaps_dmc.env import metrics as metrics_lib, rewards, scene, suite
+from laelaps_dmc.env.config import TaskConfig
+from laelaps_dmc.control.controller import ACTION_LOWER, ACTION_UPPER, NOMINAL_LEG_ACTION, per_actuator
+from laelaps_dmc.control.energy import GRAVITY
+from laelaps_dmc.env.robot import ACTUATOR_JOINT_TYPES, ANKLE_PRELOAD, LEGS, TOTAL_MASS, Laelaps, asset_path
 
 #: Tasks the MJX backend runs: level ground (the scene's floor), the eq. (10) action.
 SUPPORTED_TASKS = tuple(name for _, name in suite.BENCHMARKING)
@@ -267,7 +268,7 @@ def reward_by_index(index, record: Record, weights):
         return run
     missing = [n for n in JAX_REWARD_NAMES if n not in JAX_REWARDS]
     if missing:
-        raise NotImplementedError(f"reward variants {missing} have no JAX twin in laelaps_dmc.mjx.JAX_REWARDS")
+        raise NotImplementedError(f"reward variants {missing} have no JAX twin in laelaps_dmc.mjx.backend.JAX_REWARDS")
     return jax.lax.switch(index, [branch(JAX_REWARDS[n]) for n in JAX_REWARD_NAMES], record)
 
 

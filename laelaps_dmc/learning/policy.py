@@ -1,6 +1,7 @@
 """Trained policies as plain files: `policy.pt` holds the actor's MLP weights plus what is needed to rebuild it.
 
-    from laelaps_dmc import load_policy, suite
+    from laelaps_dmc import load_policy
+    from laelaps_dmc.env import suite
     policy = load_policy("runs/trot_energy_sac/policy.pt")
     env = suite.load("laelaps", policy.task_name)
     timestep = env.reset()
@@ -21,7 +22,7 @@ policy file cannot run code on the machine that loads it):
 The MLP outputs 2 * action_dim numbers (loc, pre-softplus scale, TorchRL's NormalParamExtractor); the policy is
 the deterministic mode of TorchRL's TanhNormal: u = tanh(loc), action = mid + half_range * u, clipped to the
 bounds. A file trained with an action prior also holds `action_prior` [float] * action_dim, and then
-action = prior + u (high - prior) for u >= 0, prior + u (prior - low) for u < 0 (`laelaps_dmc.action_prior`).
+action = prior + u (high - prior) for u >= 0, prior + u (prior - low) for u < 0 (`laelaps_dmc.learning.action_prior`).
 No TorchRL code is needed here.
 
 `load_policy` warns (`versions.VersionMismatchWarning`, one line) when the file was made with another mujoco or
@@ -39,8 +40,10 @@ import numpy as np
 import torch
 from torch import nn
 
-from laelaps_dmc import action_prior, versions as versions_lib
-from laelaps_dmc.observations import flatten_observation
+from laelaps_dmc.learning import action_prior
+from laelaps_dmc.learning.action_prior import load_constant_action  # noqa: F401  (constant:PATH.json; public here too)
+from laelaps_dmc import versions as versions_lib
+from laelaps_dmc.env.observations import flatten_observation
 
 POLICY_FORMAT = "laelaps_dmc.policy"
 POLICY_VERSION = 1
@@ -229,49 +232,6 @@ def make_policy(spec, env, seed: Optional[int] = None) -> PolicyFn:
 #: `constant:PATH.json`: a JSON file whose "action" holds the 12 numbers of one constant action (eq. 10), such as
 #: `python -m laelaps_dmc.tune_gait`'s output.
 CONSTANT_PREFIX = "constant:"
-
-
-def load_constant_action(path, lower=None, upper=None) -> np.ndarray:
-    """The "action" of a JSON file as a float64 (12,) array [m], checked for shape, finiteness and the bounds.
-
-    Args:
-      path: a JSON file holding an object with "action": 12 numbers (x0, y0, a per leg, RF, RH, LF, LH).
-      lower, upper: the task's action bounds (`env.action_spec()`); None skips the bounds check.
-
-    Raises:
-      FileNotFoundError: `path` does not exist.
-      ValueError: not JSON, no "action", wrong shape, non-finite or out-of-bounds entries (named).
-    """
-    path = os.fspath(path)
-    if not os.path.isfile(path):
-        raise FileNotFoundError(f"constant-action file {path} does not exist (give constant:PATH.json)")
-    try:
-        with open(path) as f:
-            data = json.load(f)
-    except (json.JSONDecodeError, UnicodeDecodeError) as e:
-        raise ValueError(f"constant-action file {path} is not valid JSON: {e}") from None
-    if not isinstance(data, dict) or "action" not in data:
-        raise ValueError(f"constant-action file {path} has no \"action\" entry (expected a JSON object with "
-                         "\"action\": 12 numbers)")
-    try:
-        action = np.asarray(data["action"], dtype=np.float64)
-    except (TypeError, ValueError):
-        raise ValueError(f"constant-action file {path}: \"action\" must be 12 numbers, "
-                         f"got {data['action']!r}") from None
-    expected = (12,) if lower is None else np.shape(lower)  # 16 on trot_energy_gains: the gait, then the gains
-    if action.shape != expected:
-        raise ValueError(f"constant-action file {path}: \"action\" has shape {action.shape}; expected {expected}: "
-                         "(x0, y0, a) for RF, RH, LF, LH" + (", then the PV gains" if expected == (16,) else ""))
-    if not np.all(np.isfinite(action)):
-        raise ValueError(f"constant-action file {path}: \"action\" has non-finite entries at indices "
-                         f"{np.flatnonzero(~np.isfinite(action)).tolist()}")
-    if lower is not None and upper is not None:
-        lower, upper = np.asarray(lower, float), np.asarray(upper, float)
-        bad = np.flatnonzero((action < lower - 1e-12) | (action > upper + 1e-12))
-        if bad.size:
-            entries = ", ".join(f"[{i}]={action[i]:.4g} not in [{lower[i]:.4g}, {upper[i]:.4g}]" for i in bad)
-            raise ValueError(f"constant-action file {path}: \"action\" is outside the task's action bounds: {entries}")
-    return action
 
 
 def constant_policy(path, env) -> PolicyFn:

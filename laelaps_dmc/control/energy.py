@@ -12,7 +12,9 @@ import dataclasses
 
 import numpy as np
 
-from laelaps_dmc.metrics import COT_UNDEFINED
+#: The task metric `cost_of_transport` when the episode's net distance is <= 0 (CoT undefined; no real CoT is
+#: negative, so the metric is never NaN; `laelaps_dmc.env.metrics`).
+COT_UNDEFINED = -1.0
 
 GRAVITY = 9.81  #: [m/s^2], as in the MuJoCo model's default gravity
 

@@ -11,6 +11,7 @@ from a gait that already trots instead of from the middle of the box.
 
 from __future__ import annotations
 
+import json
 import os
 from typing import Optional
 
@@ -20,7 +21,7 @@ BOX = "box"
 NOMINAL = "nominal"
 TUNED = "tuned"
 #: The gait `tuned` names: the CMA-ES result shipped in the repository (python -m laelaps_dmc.tune_gait).
-TUNED_GAIT_FILE = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "agents", "tuned_gait",
+TUNED_GAIT_FILE = os.path.join(os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)))), "agents", "tuned_gait",
                                "gait.json")
 
 
@@ -63,7 +64,6 @@ def resolve(spec: str, low, high, nominal_action=None) -> Optional[np.ndarray]:
         if nominal_action is None:
             raise ValueError("action_prior='nominal' needs the task's nominal action")
         return check(nominal_action, low, high)
-    from laelaps_dmc.policy import load_constant_action
     if spec == TUNED:
         if not os.path.isfile(TUNED_GAIT_FILE):
             raise FileNotFoundError(f"action_prior='tuned' reads {TUNED_GAIT_FILE}, which this installation lacks "
@@ -74,3 +74,46 @@ def resolve(spec: str, low, high, nominal_action=None) -> Optional[np.ndarray]:
     except FileNotFoundError:
         raise FileNotFoundError(f"action_prior={spec!r}: expected box, nominal, tuned or a gait JSON file with "
                                 "\"action\"; the file does not exist") from None
+
+
+def load_constant_action(path, lower=None, upper=None) -> np.ndarray:
+    """The "action" of a JSON file as a float64 (12,) array [m], checked for shape, finiteness and the bounds.
+
+    Args:
+      path: a JSON file holding an object with "action": 12 numbers (x0, y0, a per leg, RF, RH, LF, LH).
+      lower, upper: the task's action bounds (`env.action_spec()`); None skips the bounds check.
+
+    Raises:
+      FileNotFoundError: `path` does not exist.
+      ValueError: not JSON, no "action", wrong shape, non-finite or out-of-bounds entries (named).
+    """
+    path = os.fspath(path)
+    if not os.path.isfile(path):
+        raise FileNotFoundError(f"constant-action file {path} does not exist (give constant:PATH.json)")
+    try:
+        with open(path) as f:
+            data = json.load(f)
+    except (json.JSONDecodeError, UnicodeDecodeError) as e:
+        raise ValueError(f"constant-action file {path} is not valid JSON: {e}") from None
+    if not isinstance(data, dict) or "action" not in data:
+        raise ValueError(f"constant-action file {path} has no \"action\" entry (expected a JSON object with "
+                         "\"action\": 12 numbers)")
+    try:
+        action = np.asarray(data["action"], dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(f"constant-action file {path}: \"action\" must be 12 numbers, "
+                         f"got {data['action']!r}") from None
+    expected = (12,) if lower is None else np.shape(lower)  # 16 on trot_energy_gains: the gait, then the gains
+    if action.shape != expected:
+        raise ValueError(f"constant-action file {path}: \"action\" has shape {action.shape}; expected {expected}: "
+                         "(x0, y0, a) for RF, RH, LF, LH" + (", then the PV gains" if expected == (16,) else ""))
+    if not np.all(np.isfinite(action)):
+        raise ValueError(f"constant-action file {path}: \"action\" has non-finite entries at indices "
+                         f"{np.flatnonzero(~np.isfinite(action)).tolist()}")
+    if lower is not None and upper is not None:
+        lower, upper = np.asarray(lower, float), np.asarray(upper, float)
+        bad = np.flatnonzero((action < lower - 1e-12) | (action > upper + 1e-12))
+        if bad.size:
+            entries = ", ".join(f"[{i}]={action[i]:.4g} not in [{lower[i]:.4g}, {upper[i]:.4g}]" for i in bad)
+            raise ValueError(f"constant-action file {path}: \"action\" is outside the task's action bounds: {entries}")
+    return action

@@ -29,7 +29,7 @@ import mujoco
 import numpy as np
 from dm_control import composer
 
-from laelaps_dmc import scene
+from laelaps_dmc.env import scene
 
 #: Ground friction (sliding, torsional, rolling), from assets/scene.xml's floor: sliding 1.0 is ASSUMED, between
 #: MATLAB's 0.8-0.9 and Gazebo's 1.2 (docs/sources.md, "Contact and ground").

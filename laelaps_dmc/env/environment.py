@@ -19,7 +19,7 @@ _SUBSTEP_HOOKS = ("before_substep", "after_substep")
 
 
 class LaelapsEnvironment(composer.Environment):
-    """`composer.Environment` for `laelaps_dmc.tasks.Trot` with the multi-rate fast path.
+    """`composer.Environment` for `laelaps_dmc.env.tasks.Trot` with the multi-rate fast path.
 
     Args:
       task: a Trot task (anything with `control_tick`, `substeps_per_tick`, `ticks_per_control_step`).

@@ -7,7 +7,7 @@ A drop-in for the MuJoCo path's `torchrl_env.make_env` under the training loop (
     `PriorActionScaling` do (`action_prior.to_physical`; `action_prior` None is the box's middle);
   * "reward" (N, 1) float32; "done", "terminated" (a fall), "truncated" (goal or time limit) (N, 1) bool;
   * "metrics": one float32 (N,) entry per key of the task's `Trot.metric_keys` (the schema of
-    `laelaps_dmc.metrics`, then the reward channels);
+    `laelaps_dmc.env.metrics`, then the reward channels);
   * `make_mjx_env` adds `InitTracker`, `StepCounter` and `RewardSum` ("episode_reward"), as `transform_env` does.
 
 Resets are per environment: TorchRL's "_reset" mask (the collector's auto-reset of the done environments) resets
@@ -27,9 +27,9 @@ from tensordict import TensorDict
 from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import Compose, EnvBase, InitTracker, RewardSum, StepCounter, TransformedEnv
 
-from laelaps_dmc import action_prior as action_prior_lib
-from laelaps_dmc import mjx as mjx_lib
-from laelaps_dmc.torchrl_env import METRICS_KEY, OBSERVATION_KEY
+from laelaps_dmc.learning import action_prior as action_prior_lib
+from laelaps_dmc.mjx.backend.backend import backend as mjx_lib
+from laelaps_dmc.learning.torchrl_env import METRICS_KEY, OBSERVATION_KEY
 
 #: environment_kwargs the MJX env understands (the rest of `LaelapsEnvironment`'s do not apply to it).
 ENVIRONMENT_KWARGS = ("time_limit", "fast_path")
@@ -39,7 +39,7 @@ class MJXTrotEnv(EnvBase):
     """N trotting Laelaps on the MJX backend as one TorchRL env of batch size [N].
 
     Args:
-      task_name: one of `laelaps_dmc.mjx.SUPPORTED_TASKS`.
+      task_name: one of `laelaps_dmc.mjx.backend.SUPPORTED_TASKS`.
       num_envs: N.
       seed: PRNG seed of the initial yaws (environment i uses fold_in(seed, i)).
       task_kwargs: suite task arguments (TaskConfig fields, drivetrain / ankle_preload / total_mass).

@@ -8,7 +8,7 @@ sub-tensordict, so energies, distances and cost of transport reach the logs.
 
 `make_env` adds the transforms the agent needs:
   * the IMU observables (each float64 (10, 3)) flattened time-major and concatenated in eq. (11) order into one
-    float32 `"observation"` (90,) -- the same vector as `laelaps_dmc.observations.flatten_observation`;
+    float32 `"observation"` (90,) -- the same vector as `laelaps_dmc.env.observations.flatten_observation`;
   * `DoubleToFloat` (reward and action become float32);
   * `ActionScaling`: the policy's `"action"` lives in [-1, 1]^12 and is mapped affinely onto the physical bounds
     (x0, y0, a per leg, metres) before the composer env sees it (`physical_action` does the same in numpy); with
@@ -32,9 +32,9 @@ from torchrl.envs import (ActionScaling, CatTensors, Compose, DoubleToFloat, Fla
                           StepCounter, TransformedEnv)
 from torchrl.envs.libs.dm_control import DMControlWrapper
 
-from laelaps_dmc import action_prior
-from laelaps_dmc import observations as obs_lib
-from laelaps_dmc import suite
+from laelaps_dmc.learning import action_prior
+from laelaps_dmc.env import observations as obs_lib
+from laelaps_dmc.env import suite
 
 #: Key of the metrics sub-tensordict (one float32 scalar per entry of `task.metrics`).
 METRICS_KEY = "metrics"
@@ -118,7 +118,7 @@ def observation_keys(env) -> tuple:
 
 
 class PriorActionScaling(ActionScaling):
-    """`ActionScaling` whose zero lands on an action prior: the piecewise-affine map of `laelaps_dmc.action_prior`.
+    """`ActionScaling` whose zero lands on an action prior: the piecewise-affine map of `laelaps_dmc.learning.action_prior`.
 
     The policy still acts in [-1, 1] and +-1 still reach the physical bounds; only the map in between moves.
     """

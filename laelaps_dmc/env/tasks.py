@@ -8,7 +8,7 @@ The control stack of the paper's Fig. 4:
 One agent step as data: `before_step` validates the action and plans the joint targets of its 250 ticks;
 `control_tick` (each tick) applies the PV torque and hands the sample to the `energy.EnergyMeter`; `after_step`
 closes the meter (eq. 6), builds the `rewards.StepRecord`, calls the task's reward function (eqs. 7-9 or a
-variant), judges termination and writes the metrics (`laelaps_dmc.metrics`).
+variant), judges termination and writes the metrics (`laelaps_dmc.env.metrics`).
 """
 
 from __future__ import annotations
@@ -22,16 +22,16 @@ from dm_control import composer
 from dm_control.composer.observation import observable
 from dm_env import specs
 
-from laelaps_dmc import energy as energy_lib
-from laelaps_dmc import metrics as metrics_lib
-from laelaps_dmc import rewards, scene
-from laelaps_dmc.arenas import Floor, TrottingArena
-from laelaps_dmc.config import TaskConfig
-from laelaps_dmc.controller import (ACTION_LOWER, ACTION_NAMES, ACTION_UPPER, GAIN_ACTION_LOWER, GAIN_ACTION_NAMES,
+from laelaps_dmc.control import energy as energy_lib
+from laelaps_dmc.env import metrics as metrics_lib
+from laelaps_dmc.env import rewards, scene
+from laelaps_dmc.env.arenas import Floor, TrottingArena
+from laelaps_dmc.env.config import TaskConfig
+from laelaps_dmc.control.controller import (ACTION_LOWER, ACTION_NAMES, ACTION_UPPER, GAIN_ACTION_LOWER, GAIN_ACTION_NAMES,
                                     GAIN_ACTION_UPPER, NOMINAL_LEG_ACTION, TrotController, per_actuator,
                                     validate_action)
-from laelaps_dmc.energy import EnergyMeter
-from laelaps_dmc.robot import ACTUATOR_JOINT_TYPES, Laelaps, quat_to_rpy
+from laelaps_dmc.control.energy import EnergyMeter
+from laelaps_dmc.env.robot import ACTUATOR_JOINT_TYPES, Laelaps, quat_to_rpy
 
 
 class Trot(composer.Task):
@@ -156,7 +156,7 @@ class Trot(composer.Task):
 
     @property
     def metrics(self):
-        """Read-only mapping of the episode's and the last agent step's numbers (`laelaps_dmc.metrics`)."""
+        """Read-only mapping of the episode's and the last agent step's numbers (`laelaps_dmc.env.metrics`)."""
         return self._metrics
 
     #: Task-specific metrics beyond the schema (`metrics_lib.Metric`s), after the reward channels in `metrics`.
@@ -203,7 +203,7 @@ class Trot(composer.Task):
         self._nominal_friction = np.array(physics.bind(self._arena.ground_geoms).friction, copy=True)
 
     def _randomize(self, physics, random_state):
-        """This episode's draw of masses, ground friction, K_T, R and PV gains (`laelaps_dmc.randomization`)."""
+        """This episode's draw of masses, ground friction, K_T, R and PV gains (`laelaps_dmc.env.randomization`)."""
         draw = self._config.randomization.draw(random_state, len(self._bodies), len(self._act_idx))
         bodies = physics.bind(self._bodies)
         bodies.mass = self._nominal_mass * draw.mass

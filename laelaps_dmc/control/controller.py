@@ -15,9 +15,9 @@ from typing import Optional
 
 import numpy as np
 
-from laelaps_dmc import kinematics
-from laelaps_dmc.planner import TrotPlanner
-from laelaps_dmc.robot import ACTUATOR_JOINT_TYPES, LEGS
+from laelaps_dmc.control import kinematics
+from laelaps_dmc.control.planner import TrotPlanner
+from laelaps_dmc.control.legs import ACTUATOR_JOINT_TYPES, LEGS
 
 #: Action bounds per leg (x0, y0, a) [m] (eq. 10): the ellipse centre stays under the hip within +-0.10 m and
 #: between 0.58 m and 0.45 m below it; a <= 0.10 m. Toe targets beyond the IK annulus (0.444..0.598 m from the hip)

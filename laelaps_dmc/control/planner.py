@@ -1,7 +1,7 @@
 """The half-ellipse toe trajectory planner of Laelaps II (paper section 2.3, eqs. 3-5).
 
 Coordinates are the leg's operational space: the toe position (x, y) relative to the hip axis, x forward, y up,
-in metres (see `laelaps_dmc.kinematics`). Times are in seconds.
+in metres (see `laelaps_dmc.control.kinematics`). Times are in seconds.
 """
 
 from __future__ import annotations
@@ -10,7 +10,7 @@ import dataclasses
 
 import numpy as np
 
-from laelaps_dmc.robot import LEGS
+from laelaps_dmc.control.legs import LEGS
 
 #: The trot: RF and LH share a phase; RH and LF are half a step period away (paper section 3.2).
 TROT_PHASE_FRACTIONS = {"RF": 0.0, "RH": 0.5, "LF": 0.5, "LH": 0.0}

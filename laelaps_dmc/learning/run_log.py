@@ -18,8 +18,8 @@ from typing import Dict, List, Optional, Sequence
 import numpy as np
 import torch
 
-from laelaps_dmc import metrics as metrics_lib
-from laelaps_dmc.checkpoints import atomic_write_bytes
+from laelaps_dmc.env import metrics as metrics_lib
+from laelaps_dmc.learning.checkpoints import atomic_write_bytes
 
 METRICS_FILE = "metrics.csv"
 #: Columns of every row kind, before the episode and learner columns.

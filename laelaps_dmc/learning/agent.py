@@ -30,8 +30,8 @@ from torchrl.modules.distributions import TanhNormal
 from torchrl.objectives import CrossQLoss, SoftUpdate
 from torchrl.objectives.sac import SACLoss
 
-from laelaps_dmc.policy import ACTIVATIONS
-from laelaps_dmc.torchrl_env import OBSERVATION_KEY
+from laelaps_dmc.learning.policy import ACTIVATIONS
+from laelaps_dmc.learning.torchrl_env import OBSERVATION_KEY
 
 #: NormalParamExtractor settings of the actor (TorchRL sota SAC defaults); policy.py only needs the loc half.
 SCALE_MAPPING = "biased_softplus_1.0"
@@ -224,6 +224,6 @@ def make_collector(create_env_fn: Callable, policy, *, num_workers: int = 1, fra
 
 
 def env_factory(task_name: str, seed: Optional[int] = None, **kwargs) -> Callable:
-    """A picklable zero-argument factory of `laelaps_dmc.torchrl_env.make_env` for the collector workers."""
-    from laelaps_dmc.torchrl_env import make_env
+    """A picklable zero-argument factory of `laelaps_dmc.learning.torchrl_env.make_env` for the collector workers."""
+    from laelaps_dmc.learning.torchrl_env import make_env
     return functools.partial(make_env, task_name, seed, **kwargs)

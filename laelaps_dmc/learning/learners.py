@@ -19,8 +19,8 @@ from typing import Dict
 
 import torch
 
-from laelaps_dmc import agent as agent_lib
-from laelaps_dmc.config import LearnerConfig
+from laelaps_dmc.learning import agent as agent_lib
+from laelaps_dmc.learning.config import LearnerConfig
 
 
 def _target_entropy(config: LearnerConfig):

@@ -1,0 +1,181 @@
+"""The task's typed configuration: `TaskConfig`, a frozen dataclass with one documented field per setting (the
+suite's task_kwargs), serialised as plain JSON. The learner's and the run's configurations are in
+`laelaps_dmc.learning.config`; `laelaps_dmc.config` gathers all three for users.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Any, Dict, List, Mapping, Optional, Tuple
+
+from laelaps_dmc.env import rewards, scene
+from laelaps_dmc.control.controller import DEFAULT_KP, DEFAULT_KV
+from laelaps_dmc.control.planner import TrotPlanner
+from laelaps_dmc.env import randomization as randomization_lib
+from laelaps_dmc.env.randomization import DomainRandomization
+
+def _finite_positive(owner: str, name: str, value) -> None:
+    if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value) or value <= 0:
+        raise ValueError(f"{owner}.{name}={value!r} must be a finite number > 0")
+
+
+def _whole_ratio(name_a: str, a: float, name_b: str, b: float) -> int:
+    ratio = a / b
+    if abs(ratio - round(ratio)) > 1e-6 or round(ratio) < 1:
+        raise ValueError(f"{name_a}={a} s must be a whole multiple of {name_b}={b} s")
+    return int(round(ratio))
+
+
+def _pair(name: str, value) -> Tuple[float, float]:
+    values = (value, value) if isinstance(value, (int, float)) else tuple(value)
+    if len(values) != 2 or not all(isinstance(v, (int, float)) and math.isfinite(v) for v in values):
+        raise ValueError(f"{name}={value!r} must be a finite number or a (hip, knee) pair")
+    return float(values[0]), float(values[1])
+
+
+#: TaskConfig fields given as flat keyword arguments (their own fields) in `from_kwargs` / `to_kwargs`.
+_NESTED = ("weights", "gait", "randomization")
+
+
+@dataclasses.dataclass(frozen=True)
+class TaskConfig:
+    """Everything that defines a trotting task except the arena and the robot."""
+
+    reward: str = "energy_total"
+    """Reward variant, a name in `laelaps_dmc.env.rewards.REWARDS`."""
+    weights: rewards.RewardWeights = rewards.RewardWeights()
+    """Reward weights w_x, w_y, w_en, w_acc and eps (eqs. 7-9); flat keyword arguments in `from_kwargs`."""
+    gait: TrotPlanner = TrotPlanner()
+    """Planner settings T_sw, T_st [s], b [m], dir_leg (eqs. 3-5); flat keyword arguments in `from_kwargs`."""
+    goal_distance: float = 4.0
+    """Net forward distance that ends the episode as a success [m] (paper section 4: 4 m)."""
+    time_limit: float = 30.0
+    """Episode length [s]; reaching it ends the episode as a truncation (discount 1)."""
+    physics_timestep: float = dataclasses.field(default_factory=scene.timestep)
+    """MuJoCo step [s]: assets/scene.xml's timestep (0.2 ms, the paper's 5 kHz)."""
+    pv_timestep: float = 0.002
+    """Period of the planner and the PV joint controllers [s] (500 Hz)."""
+    control_timestep: float = 0.5
+    """Agent step [s] (2 Hz: one action at every touchdown / liftoff, T_sw = T_st = 0.5 s)."""
+    observation_period: float = 0.05
+    """IMU sampling period of the observation history [s] (eq. 11: 10 frames over the last 0.5 s)."""
+    history: int = 10
+    """Frames in the IMU history (eq. 11)."""
+    kp: Tuple[float, float] = DEFAULT_KP
+    """PV stiffness (hip, knee) [N m/rad]."""
+    kv: Tuple[float, float] = DEFAULT_KV
+    """PV damping (hip, knee) [N m s/rad]."""
+    step_progress: bool = False
+    """Adds the gait phase t mod T_step / T_step to the observations (off in the paper)."""
+    init_yaw_noise: float = 0.02
+    """Half-width of the uniform initial yaw [rad]."""
+    init_perturbation: float = 0.0
+    """Standard deviation of a small Gaussian perturbation of the initial state: the trunk height [m] and the yaw
+    [rad] (0: off, the paper's start). The evaluation protocol uses it to sample the chaotic branches that a
+    last-bit difference between machines would pick (`laelaps_dmc.evaluate`, "replicates")."""
+    init_perturbation_seed: int = 0
+    """Seed of the perturbation's own random stream, apart from the episode's seed, so that replicates of one seed
+    keep its initial yaw and goal and differ only by the perturbation."""
+    fall_height: float = 0.30
+    """The episode fails when the trunk is lower than this above the local ground [m]."""
+    fall_angle: float = 0.6
+    """The episode fails when |roll| or |pitch| (relative to the surface's incline) exceeds this [rad]."""
+    randomization: DomainRandomization = DomainRandomization()
+    """Per-episode domain randomisation fractions (off by default); flat `randomize_*` keyword arguments in
+    `from_kwargs` (`laelaps_dmc.env.randomization`)."""
+
+    def __post_init__(self):
+        rewards.get(self.reward)
+        if not isinstance(self.randomization, DomainRandomization):
+            raise ValueError(f"TaskConfig.randomization must be a DomainRandomization, got "
+                             f"{type(self.randomization).__name__}")
+        if not isinstance(self.weights, rewards.RewardWeights):
+            raise ValueError(f"TaskConfig.weights must be a RewardWeights, got {type(self.weights).__name__}")
+        if not isinstance(self.gait, TrotPlanner):
+            raise ValueError(f"TaskConfig.gait must be a TrotPlanner, got {type(self.gait).__name__}")
+        for name in ("goal_distance", "time_limit", "physics_timestep", "pv_timestep", "control_timestep",
+                     "observation_period", "fall_height", "fall_angle"):
+            _finite_positive("TaskConfig", name, getattr(self, name))
+        if not isinstance(self.init_yaw_noise, (int, float)) or not math.isfinite(self.init_yaw_noise) \
+                or self.init_yaw_noise < 0:
+            raise ValueError(f"TaskConfig.init_yaw_noise={self.init_yaw_noise!r} must be a finite angle >= 0 rad")
+        if not isinstance(self.init_perturbation, (int, float)) or not math.isfinite(self.init_perturbation) \
+                or not 0 <= self.init_perturbation <= 1e-3:
+            raise ValueError(f"TaskConfig.init_perturbation={self.init_perturbation!r} must be a finite standard "
+                             "deviation in [0, 1e-3] (m and rad): a perturbation, not a new start")
+        if isinstance(self.init_perturbation_seed, bool) or not isinstance(self.init_perturbation_seed, int) \
+                or self.init_perturbation_seed < 0:
+            raise ValueError(f"TaskConfig.init_perturbation_seed={self.init_perturbation_seed!r} must be an "
+                             "integer >= 0")
+        if isinstance(self.history, bool) or int(self.history) != self.history or self.history < 1:
+            raise ValueError(f"TaskConfig.history={self.history!r} must be a positive integer number of frames")
+        object.__setattr__(self, "kp", _pair("kp", self.kp))
+        object.__setattr__(self, "kv", _pair("kv", self.kv))
+        object.__setattr__(self, "history", int(self.history))
+        if self.observation_substeps % self.substeps_per_tick:
+            raise ValueError(f"observation_period={self.observation_period} s must be a multiple of "
+                             f"pv_timestep={self.pv_timestep} s so samples fall on control ticks")
+        if self.ticks_per_step % 2:
+            raise ValueError(f"control_timestep / pv_timestep = {self.ticks_per_step} must be even for "
+                             "Simpson's 1/3 rule over the agent step")
+
+    # --- derived rates ---------------------------------------------------------------------------------------------
+    @property
+    def substeps_per_tick(self) -> int:
+        """Physics steps per PV tick (10)."""
+        return _whole_ratio("pv_timestep", self.pv_timestep, "physics_timestep", self.physics_timestep)
+
+    @property
+    def ticks_per_step(self) -> int:
+        """PV ticks per agent step (250)."""
+        return _whole_ratio("control_timestep", self.control_timestep, "pv_timestep", self.pv_timestep)
+
+    @property
+    def observation_substeps(self) -> int:
+        """Physics steps between IMU samples (250)."""
+        return _whole_ratio("observation_period", self.observation_period, "physics_timestep",
+                            self.physics_timestep)
+
+    # --- construction from flat keyword arguments (suite.load task_kwargs) -------------------------------------------
+    @classmethod
+    def from_kwargs(cls, **kwargs) -> "TaskConfig":
+        """A config from flat names: the fields, plus w_x/w_y/w_en/w_acc/eps, T_sw/T_st/b/dir_leg and randomize_*.
+
+        Raises ValueError naming an unknown argument and listing the valid ones.
+        """
+        weight_names = [f.name for f in dataclasses.fields(rewards.RewardWeights)]
+        gait_names = [f.name for f in dataclasses.fields(TrotPlanner)]
+        randomize_names = list(randomization_lib.KWARGS)
+        own = [f.name for f in dataclasses.fields(cls) if f.name not in _NESTED]
+        valid = own + weight_names + gait_names + randomize_names
+        unknown = sorted(set(kwargs) - set(valid))
+        if unknown:
+            raise ValueError(f"unknown task arguments {unknown}; valid: {sorted(valid)}")
+        weights = rewards.RewardWeights(**{k: kwargs.pop(k) for k in weight_names if k in kwargs})
+        gait = TrotPlanner(**{k: kwargs.pop(k) for k in gait_names if k in kwargs})
+        randomization = DomainRandomization.from_kwargs(kwargs)
+        return cls(weights=weights, gait=gait, randomization=randomization, **kwargs)
+
+    def to_kwargs(self) -> Dict[str, Any]:
+        """The flat keyword arguments that `from_kwargs` turns back into this config."""
+        out = {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if f.name not in _NESTED}
+        out.update(dataclasses.asdict(self.weights))
+        out.update(dataclasses.asdict(self.gait))
+        out.update(self.randomization.to_kwargs())
+        out["kp"], out["kv"] = list(self.kp), list(self.kv)
+        return out
+
+
+def field_docs(cls) -> Dict[str, str]:
+    """Each field's docstring (the string literal under it in the class body), for help texts: one place."""
+    import ast
+    import inspect
+    import textwrap
+    body = ast.parse(textwrap.dedent(inspect.getsource(cls))).body[0].body
+    docs = {}
+    for node, doc in zip(body, body[1:]):
+        if isinstance(node, ast.AnnAssign) and isinstance(doc, ast.Expr) and isinstance(doc.value, ast.Constant) \
+                and isinstance(doc.value.value, str):
+            docs[node.target.id] = " ".join(doc.value.value.split())
+    return docs

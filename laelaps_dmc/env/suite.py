@@ -1,0 +1,124 @@
+"""`laelaps_dmc.suite`: loads Laelaps II trotting environments, mirroring `dm_control.suite`.
+
+    from laelaps_dmc.env import suite
+    env = suite.load("laelaps", "trot_energy")
+
+Tasks of the domain "laelaps" (paper section 4 compares the first four, `BENCHMARKING`):
+  * trot                  - eq. (8) only (reward "progress"): the "no energy term" baseline;
+  * trot_energy           - the paper's reward, eq. (9) with E_tot = E_act + E_el (eqs. 6-7);
+  * trot_mech_energy      - the energy term with the mechanical actuation energy E_act only ("similar approaches");
+  * trot_joint_accel      - a joint-acceleration penalty in place of the energy term (the paper's refs [3], [8]);
+  * treadmill_trot_energy - trot_energy on the Treadmill arena, distances relative to the belt surface.
+Beyond the paper's comparison (`EXTRA_TASKS`: the treadmill and these three), each with trot_energy's reward and
+observations:
+  * trot_energy_gains     - the action also sets the PV gains: (Kp, Kv) of the hips and of the knees, 16 numbers
+                            (the paper's future work; `tasks.GainTrot`);
+  * slope_trot_energy     - on an incline of `slope` degrees (default 6, positive uphill), progress and CoT along it
+                            (`arenas.Slope`, `tasks.SlopeTrot`);
+  * rough_trot_energy     - on a heightfield of bumps up to `amplitude` metres (default 0.03), redrawn every episode
+                            from the episode's random state (`arenas.RoughFloor`).
+As in dm_control.suite, `ALL_TASKS` is every task, `BENCHMARKING + EXTRA_TASKS` (each task in exactly one of them).
+"""
+
+from __future__ import annotations
+
+from typing import Any, Mapping, Optional
+
+import collections
+
+from laelaps_dmc.env.arenas import Floor, RoughFloor, Slope, Treadmill
+from laelaps_dmc.env.config import TaskConfig
+from laelaps_dmc.env.environment import LaelapsEnvironment
+from laelaps_dmc.env.robot import Laelaps
+from laelaps_dmc.env.tasks import GainTrot, SlopeTrot, Trot
+
+DOMAIN = "laelaps"
+
+#: One task: the reward variant (`laelaps_dmc.env.rewards.REWARDS`), the arena class and the Task class.
+_Entry = collections.namedtuple("_Entry", ("reward", "arena", "task"))
+#: Task name -> (reward, arena class, Task class).
+_TASKS = {
+    "trot": _Entry("progress", Floor, Trot),
+    "trot_energy": _Entry("energy_total", Floor, Trot),
+    "trot_mech_energy": _Entry("energy_mechanical", Floor, Trot),
+    "trot_joint_accel": _Entry("joint_accel", Floor, Trot),
+    "treadmill_trot_energy": _Entry("energy_total", Treadmill, Trot),
+    "trot_energy_gains": _Entry("energy_total", Floor, GainTrot),
+    "slope_trot_energy": _Entry("energy_total", Slope, SlopeTrot),
+    "rough_trot_energy": _Entry("energy_total", RoughFloor, Trot),
+}
+_ARENA_KWARGS = {Floor: (), Treadmill: ("belt_speed", "deck_length", "deck_width", "deck_height"),
+                 Slope: ("slope",), RoughFloor: ("amplitude", "correlation_length")}
+_ROBOT_KWARGS = ("drivetrain", "ankle_preload", "total_mass")
+_BENCHMARKING = ("trot", "trot_energy", "trot_mech_energy", "trot_joint_accel")
+
+#: The tasks of the paper's comparison (level ground); the MJX backend runs these.
+BENCHMARKING = tuple((DOMAIN, task) for task in _BENCHMARKING)
+#: Every other task: the treadmill, the PV gains in the action, a slope, rough ground.
+EXTRA_TASKS = tuple((DOMAIN, task) for task in _TASKS if task not in _BENCHMARKING)
+#: dm_control.suite's name for the same split.
+EXTRA = EXTRA_TASKS
+#: (domain, task) pairs of every task, each once: what `load` accepts.
+ALL_TASKS = BENCHMARKING + EXTRA_TASKS
+#: Every task name by domain (what `load` accepts).
+TASKS_BY_DOMAIN = {DOMAIN: tuple(task for _, task in ALL_TASKS)}
+
+
+def _check_names(domain_name: str, task_name: str):
+    if domain_name != DOMAIN:
+        raise ValueError(f"unknown domain {domain_name!r}; valid domains: {[DOMAIN]}")
+    if task_name not in _TASKS:
+        raise ValueError(f"unknown task {task_name!r} for domain {DOMAIN!r}; valid tasks: {list(_TASKS)}")
+
+
+def task_config(task_name: str, **task_kwargs) -> TaskConfig:
+    """The `TaskConfig` of `task_name` with the task arguments of `task_kwargs` (robot / arena ones excluded)."""
+    _check_names(DOMAIN, task_name)
+    if "reward" in task_kwargs:
+        raise ValueError(f"the reward is fixed by the task name ({task_name!r} uses {_TASKS[task_name][0]!r}); "
+                         "choose another task instead")
+    return TaskConfig.from_kwargs(reward=_TASKS[task_name][0], **task_kwargs)
+
+
+def build_task(task_name: str, **task_kwargs) -> Trot:
+    """The Task of `task_name`, with robot, arena and task (`TaskConfig`) arguments in `task_kwargs`."""
+    _check_names(DOMAIN, task_name)
+    task_kwargs = dict(task_kwargs)
+    entry = _TASKS[task_name]
+    arena_cls = entry.arena
+    all_arena_kwargs = {k for names in _ARENA_KWARGS.values() for k in names}
+    arena_kwargs = {k: task_kwargs.pop(k) for k in _ARENA_KWARGS[arena_cls] if k in task_kwargs}
+    wrong_arena = sorted(all_arena_kwargs & set(task_kwargs))
+    if wrong_arena:
+        raise ValueError(f"{wrong_arena} do not apply to {task_name!r} (its arena is {arena_cls.__name__})")
+    robot_kwargs = {k: task_kwargs.pop(k) for k in _ROBOT_KWARGS if k in task_kwargs}
+    config = task_config(task_name, **task_kwargs)
+    return entry.task(config=config, arena=arena_cls(**arena_kwargs), robot=Laelaps(**robot_kwargs))
+
+
+def load(domain_name: str, task_name: str, task_kwargs: Optional[Mapping[str, Any]] = None,
+         environment_kwargs: Optional[Mapping[str, Any]] = None, visualize_reward: bool = False):
+    """Returns a `LaelapsEnvironment` (a `composer.Environment`) for `domain_name`, `task_name`.
+
+    Args:
+      domain_name: "laelaps".
+      task_name: one of `TASKS_BY_DOMAIN["laelaps"]`.
+      task_kwargs: `TaskConfig` fields (reward weights w_x, w_y, w_en, w_acc, eps; gait T_sw, T_st, b; gains kp,
+        kv; rates; goal_distance; time_limit; ...), robot arguments (`drivetrain`: a mapping or a JSON file from
+        `identify_friction`; `ankle_preload`; `total_mass`), arena arguments (treadmill: `belt_speed`, ...; slope:
+        `slope` [deg]; rough: `amplitude` [m], `correlation_length` [m]), and `random` (seed or
+        `np.random.RandomState`), as in dm_control.suite.
+      environment_kwargs: `LaelapsEnvironment` arguments (e.g. `fast_path`, `time_limit`).
+      visualize_reward: accepted for dm_control.suite compatibility; unused.
+    """
+    del visualize_reward
+    _check_names(domain_name, task_name)
+    task_kwargs = dict(task_kwargs or {})
+    random_state = task_kwargs.pop("random", None)
+    environment_kwargs = dict(environment_kwargs or {})
+    task = build_task(task_name, **task_kwargs)
+    # Half a physics step under the limit, so float accumulation cannot add an agent step (docs/sources.md,
+    # "dm_control / MuJoCo / TorchRL behaviour we rely on", time-limit float accumulation).
+    environment_kwargs.setdefault("time_limit", task.time_limit - 0.5 * task.physics_timestep)
+    environment_kwargs.setdefault("random_state", random_state)
+    return LaelapsEnvironment(task, **environment_kwargs)
