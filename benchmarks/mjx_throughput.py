@@ -51,7 +51,7 @@ def main():
     import jax
     if args.precision == "float64":
         jax.config.update("jax_enable_x64", True)
-    from laelaps_dmc.mjx.backend.backend import backend as lmjx
+    from laelaps_dmc.mjx import backend as lmjx
 
     device = jax.devices()[0]
     device_name = f"{device.platform}:{getattr(device, 'device_kind', '')}".rstrip(":")

@@ -571,7 +571,7 @@ def _loop(run: Run) -> bool:
     seed, random_frames = cfg.seed + 1000 * counters["resumes"], max(0, learning_starts - counters["step"])
     if cfg.backend == "mjx":
         try:
-            from laelaps_dmc.mjx.backend.torchrl_env import make_mjx_collector
+            from laelaps_dmc.mjx.torchrl_env import make_mjx_collector
             collector = make_mjx_collector(
                 cfg.task, run.learner.policy, num_envs=cfg.num_envs, frames_per_batch=cfg.frames_per_batch,
                 init_random_frames=random_frames, seed=seed, device=cfg.device, task_kwargs=cfg.task_kwargs,

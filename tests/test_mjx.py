@@ -31,7 +31,7 @@ from laelaps_dmc.control import energy as energy_lib  # noqa: E402
 from laelaps_dmc.control import kinematics  # noqa: E402
 from laelaps_dmc.env import observations, rewards
 from laelaps_dmc import suite
-from laelaps_dmc.mjx.backend.backend import backend as lmjx  # noqa: E402
+from laelaps_dmc.mjx import backend as lmjx  # noqa: E402
 from laelaps_dmc.control.controller import ACTION_LOWER, ACTION_UPPER, TrotController, pv_torque  # noqa: E402
 from laelaps_dmc.env.robot import quat_to_rpy  # noqa: E402
 
@@ -246,7 +246,7 @@ def test_a_batch_of_four_stays_independent(batch):
 
 def test_torchrl_env_is_a_drop_in_with_per_environment_resets():
     from laelaps_dmc.env import metrics as metrics_lib
-    from laelaps_dmc.mjx.backend.backend import torchrl_env as mjx_torchrl
+    from laelaps_dmc.mjx import torchrl_env as mjx_torchrl
     from laelaps_dmc.learning.torchrl_env import make_env
     env = mjx_torchrl.make_mjx_env("trot_energy", N, seed=0, float64=True)
     reference = make_env("trot_energy", 0)
@@ -278,7 +278,7 @@ def test_collector_and_sac_learner_write_a_usable_policy(tmp_path):
     from laelaps_dmc.learning import checkpoints, learners, policy as policy_lib, torchrl_env
     from laelaps_dmc.learning.agent import REPLAY_KEYS, make_replay_buffer
     from laelaps_dmc.config import LearnerConfig
-    from laelaps_dmc.mjx.backend.torchrl_env import make_mjx_collector
+    from laelaps_dmc.mjx.torchrl_env import make_mjx_collector
     eval_env = torchrl_env.make_env("trot_energy", 10_000)
     config = LearnerConfig(batch_size=4, buffer_size=64, hidden_sizes=(16, 16), learning_starts=0)
     learner = learners.make_learner(config, eval_env)

@@ -28,7 +28,7 @@ from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import Compose, EnvBase, InitTracker, RewardSum, StepCounter, TransformedEnv
 
 from laelaps_dmc.learning import action_prior as action_prior_lib
-from laelaps_dmc.mjx.backend.backend import backend as mjx_lib
+from laelaps_dmc.mjx import backend as mjx_lib
 from laelaps_dmc.learning.torchrl_env import METRICS_KEY, OBSERVATION_KEY
 
 #: environment_kwargs the MJX env understands (the rest of `LaelapsEnvironment`'s do not apply to it).
