@@ -27,9 +27,10 @@ from tensordict import TensorDict
 from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import Compose, EnvBase, InitTracker, RewardSum, StepCounter, TransformedEnv
 
+from laelaps_dmc.control.controller import ACTION_LOWER, ACTION_UPPER
 from laelaps_dmc.learning import action_prior as action_prior_lib
-from laelaps_dmc.mjx import backend as mjx_lib
 from laelaps_dmc.learning.torchrl_env import METRICS_KEY, OBSERVATION_KEY
+from laelaps_dmc.mjx import backend as mjx_lib
 
 #: environment_kwargs the MJX env understands (the rest of `LaelapsEnvironment`'s do not apply to it).
 ENVIRONMENT_KWARGS = ("time_limit", "fast_path")
@@ -67,8 +68,8 @@ class MJXTrotEnv(EnvBase):
         super().__init__(batch_size=torch.Size([n]), device=device)
         self.task_name = task_name
         self.metric_keys = self.trot.metric_keys
-        self._low = np.asarray(mjx_lib.ACTION_LOWER, np.float64)
-        self._high = np.asarray(mjx_lib.ACTION_UPPER, np.float64)
+        self._low = np.asarray(ACTION_LOWER, np.float64)
+        self._high = np.asarray(ACTION_UPPER, np.float64)
         self._prior = None if action_prior is None else action_prior_lib.check(action_prior, self._low, self._high)
         dim = self.trot.observation_dim
         self.observation_spec = Composite(

@@ -1,0 +1,91 @@
+"""A RunConfig -> the objects of a run: the eval env, learner, replay buffer, log and `Run` (fresh or resumed, with
+config.json written), and the collector of the training envs (MuJoCo workers, or MJX for --backend mjx).
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from typing import Any, Dict
+
+from laelaps_dmc import cli, suite
+from laelaps_dmc.config import RunConfig
+from laelaps_dmc.learning import checkpoints
+from laelaps_dmc.training.logdir import CHECKPOINT_FILE, CONFIG_FILE, REPLAY_DIR, provenance
+from laelaps_dmc.training.run import Run
+
+
+def env_arguments(cfg: RunConfig) -> Dict[str, Any]:
+    """`torchrl_env.make_env` keyword arguments of the run: task and environment kwargs, the action prior [m]."""
+    from laelaps_dmc.learning import action_prior
+    try:
+        task = suite.build_task(cfg.task, **cfg.task_kwargs)
+    except (TypeError, ValueError) as e:
+        raise cli.FlagError(f"cannot build task {cfg.task!r} with --task_kwargs={cfg.task_kwargs}: {e}") from None
+    spec = task.action_spec(None)
+    try:
+        prior = action_prior.resolve(cfg.learner.action_prior, spec.minimum, spec.maximum, task.nominal_action)
+    except (ValueError, FileNotFoundError) as e:
+        raise cli.FlagError(f"--action_prior={cfg.learner.action_prior!r}: {e}") from None
+    return {"task_kwargs": cfg.task_kwargs, "environment_kwargs": cfg.environment_kwargs,
+            "action_prior": None if prior is None else prior.tolist()}
+
+
+def build_run(cfg: RunConfig, ckpt, saved_json) -> Run:
+    """The eval env, learner, replay buffer, log and `Run` of a (fresh or resumed) run."""
+    from laelaps_dmc.learning import agent as agent_lib, learners, run_log, torchrl_env
+    env_kwargs = env_arguments(cfg)
+    try:
+        eval_env = torchrl_env.make_env(cfg.task, cfg.seed + 10_000, **env_kwargs)
+    except (TypeError, ValueError) as e:
+        raise cli.FlagError(f"cannot build task {cfg.task!r} with {env_kwargs}: {e}") from None
+    low, high = torchrl_env.physical_action_bounds(eval_env)  # the agent acts in [-1, 1]
+    env_info = {"obs_dim": torchrl_env.flat_observation_dim(eval_env),
+                "action_dim": int(eval_env.action_spec_unbatched.shape[-1]),
+                "observation_keys": list(torchrl_env.observation_keys(eval_env.base_env.composer_env)),
+                "action_low": low.tolist(), "action_high": high.tolist(), "action_prior": env_kwargs["action_prior"]}
+    if ckpt is not None:
+        checkpoints.check_checkpoint(ckpt, os.path.join(cfg.logdir, CHECKPOINT_FILE), task=cfg.task,
+                                     obs_dim=env_info["obs_dim"],
+                                     action_dim=env_info["action_dim"])
+    learner = learners.make_learner(cfg.learner, eval_env, cfg.device)
+    replay = agent_lib.make_replay_buffer(cfg.learner.buffer_size, cfg.learner.batch_size,
+                                          scratch_dir=os.path.join(cfg.logdir, REPLAY_DIR), existing=ckpt is not None)
+    config_json = provenance(cfg, saved_json, learner, env_info)
+    resume_step = int(ckpt["counters"]["step"]) if ckpt is not None else None
+    os.makedirs(cfg.logdir, exist_ok=True)
+    log = run_log.MetricsLog(cfg.logdir, run_log.csv_columns(learner.LOG_KEYS), resume_step=resume_step)
+    run = Run(cfg, learner, replay, eval_env, env_info, config_json, log)
+    if ckpt is not None:
+        run.restore(ckpt)
+        config_json["resumes"].append({"step": resume_step, "time": time.strftime("%Y-%m-%dT%H:%M:%SZ",
+                                                                                   time.gmtime()),
+                                       "git": config_json["git"]})
+        run._log("resume", buffer_size=len(replay))
+        print(f"resumed {cfg.logdir} at step {resume_step} ({run.counters['updates']} updates, replay buffer "
+              f"{len(replay)} rows)", flush=True)
+    checkpoints.write_json(run.path(CONFIG_FILE), config_json)
+    return run
+
+
+def make_collector(run: Run):
+    """The collector of the training envs, acting with the run's policy from its current step on."""
+    from laelaps_dmc.learning import agent as agent_lib
+    cfg, counters = run.cfg, run.counters
+    env_kwargs = env_arguments(cfg)
+    # Seeds of the collector envs differ per resume so a resumed run does not replay the same episodes.
+    seed = cfg.seed + 1000 * counters["resumes"]
+    random_frames = max(0, cfg.learner.learning_starts - counters["step"])
+    if cfg.backend == "mjx":
+        try:
+            from laelaps_dmc.mjx.torchrl_env import make_mjx_collector
+            return make_mjx_collector(
+                cfg.task, run.learner.policy, num_envs=cfg.num_envs, frames_per_batch=cfg.frames_per_batch,
+                init_random_frames=random_frames, seed=seed, device=cfg.device, task_kwargs=cfg.task_kwargs,
+                environment_kwargs=cfg.environment_kwargs, action_prior=env_kwargs["action_prior"])
+        except (ImportError, ValueError) as e:
+            raise cli.FlagError(f"--backend mjx: {e}") from None
+    return agent_lib.make_collector(
+        agent_lib.env_factory(cfg.task, None, **env_kwargs), run.learner.policy, num_workers=cfg.num_workers,
+        frames_per_batch=cfg.frames_per_batch, init_random_frames=random_frames, total_frames=-1, seed=seed,
+        device=cfg.device, asynchronous=cfg.async_collection)
