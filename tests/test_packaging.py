@@ -18,7 +18,10 @@ def test_wheel_contains_the_mjcf(tmp_path):
     wheel = next(tmp_path.glob("laelaps_dmc-*.whl"))
     names = zipfile.ZipFile(wheel).namelist()
     assert "laelaps_dmc/assets/laelaps.xml" in names
-    assert "laelaps_dmc/env/robot.py" in names
+    # every module of every subpackage, so that a package left out of pyproject's list cannot go unnoticed
+    source = sorted(str(p.relative_to(ROOT)) for p in (ROOT / "laelaps_dmc").rglob("*.py"))
+    missing = [p for p in source if p not in names]
+    assert not missing, f"not in the wheel (add their package to pyproject.toml [tool.setuptools] packages): {missing}"
 
 
 def test_asset_path_finds_the_model():
