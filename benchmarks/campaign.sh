@@ -1,11 +1,11 @@
 #!/usr/bin/env bash
-# Issue 12's campaign on one machine, one trial per core, resumable: run it again with the same DIR after a kill and
+# The reward-variant campaign on one machine, one trial per core, resumable: run it again with the same DIR after a kill and
 # every sweep continues from its trials' checkpoints (finished trials are not run again). The sweeps run in the
 # order (a), (c), (b): the w_en front says most about the energy term, so it comes before the paper's own SAC.
 #
 #   nohup bash benchmarks/campaign.sh $HOME/campaign > $HOME/campaign.log 2>&1 &
 #
-# (a) the four reward variants x 3 seeds with PRESET (default: sample_efficient, issue 11's benchmark winner);
+# (a) the four reward variants x 3 seeds with PRESET (default: sample_efficient, the sample-efficiency race's winner);
 # (b) the paper's SAC (preset paper) on trot and trot_energy x 2 seeds;
 # (c) w_en on trot_energy x 2 seeds with PRESET; w_en = 3e-4 is (a)'s trot_energy seeds 0 and 1, which the report
 #     joins to the front. Every trial evaluates 5 fixed episodes every 1000 steps (its learning curve and the

@@ -1,5 +1,5 @@
 """The campaign's results: agents/results.csv, the shipped agent of every reward variant, and the figures and tables
-of docs/results.md (issue 12), from the directories of `python -m laelaps_dmc.sweep` runs.
+of docs/results.md, from the directories of `python -m laelaps_dmc.sweep` runs.
 
     python benchmarks/campaign_report.py --variants $HOME/campaign/variants --paper $HOME/campaign/paper \
         --w_en $HOME/campaign/w_en --ship
@@ -15,7 +15,7 @@ of docs/results.md (issue 12), from the directories of `python -m laelaps_dmc.sw
 * `--keep_best DIR`: trot_energy with the kept best actor scored (benchmarks/keep_best.sh); a table of its runs.
 * `--held DIR[,DIR...]`: the learner held near the tuned gait (`--prior_weight`, the kept best actor;
   benchmarks/prior_weight.sh), one or more sweep directories. With `--ship` and `--min_seeds` seeds at the paper's
-  w_en, its median trot_energy run is shipped as `agents/trot_energy/` instead of the variants' (issue 12 asks its
+  w_en, its median trot_energy run is shipped as `agents/trot_energy/` instead of the variants' (the campaign asks its
   target of the shipped trot_energy agent); the agent's README names the learner and its retrain flags.
 * Every row of every sweep goes into `agents/results.csv`: the sweep's columns plus `campaign` (variants, paper, w_en,
   keep_best or held), `eval_return_trend_last20` and `converged` (below). `--output DIR` (docs/results) gets
@@ -100,7 +100,7 @@ def write_results_csv(path: str, rows: Sequence[Dict]) -> None:
 
 
 #: The run counts as converged when the linear trend of its evaluation return over the last CONVERGED_WINDOW of its
-#: steps changes the return by less than CONVERGED_TOLERANCE of the window's mean return (issue 12: "the
+#: steps changes the return by less than CONVERGED_TOLERANCE of the window's mean return ("the
 #: evaluation reward flat over the last 20 % of the run").
 CONVERGED_WINDOW, CONVERGED_TOLERANCE = 0.2, 0.1
 
@@ -447,7 +447,7 @@ def report(args) -> int:
     rows_by_part = {label: [r for one in d.split(",") for r in read_rows(one, label)] for label, d in parts}
     all_rows = [r for label, _ in parts for r in rows_by_part[label]]
     # The held learner's trot_energy runs at the paper's w_en, when there are enough seeds, ship in place of the
-    # variants' trot_energy: the issue-12 target is asked of the shipped trot_energy agent.
+    # variants' trot_energy: the CoT target is asked of the shipped trot_energy agent.
     held = [r for r in rows_by_part.get("held", []) if r["task"] == "trot_energy"
             and abs((PAPER_W_EN if r["w_en"] is None else r["w_en"]) - PAPER_W_EN) < 1e-12]  # None: the default
     os.makedirs(args.output, exist_ok=True)
@@ -530,7 +530,7 @@ def parse(argv=None):
                         "--min_seeds seeds) is shipped as agents/trot_energy/")
     parser.add_argument("--ship", action="store_true", help="copy each variant's median seed to agents/<task>/")
     parser.add_argument("--min_seeds", type=int, default=3,
-                        help="ship a variant only once it has this many finished seeds (issue 12 asks for 3)")
+                        help="ship a variant only once it has this many finished seeds (the campaign asks for 3)")
     parser.add_argument("--agents_dir", default=os.path.join(ROOT, "agents"))
     parser.add_argument("--results_csv", default=os.path.join(ROOT, "agents", "results.csv"))
     parser.add_argument("--output", default=os.path.join(ROOT, "docs", "results"))

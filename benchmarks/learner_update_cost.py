@@ -1,4 +1,4 @@
-"""Seconds per gradient step of each learner against critic width, on this CPU (issue 11: size CrossQ's critic).
+"""Seconds per gradient step of each learner against critic width, on this CPU (size CrossQ's critic).
 
     MUJOCO_GL=egl python benchmarks/learner_update_cost.py --widths 256,512,1024,2048 --threads 1
 

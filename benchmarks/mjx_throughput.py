@@ -1,4 +1,4 @@
-"""Agent steps per second of the batched MJX backend against the batch size N, next to the MuJoCo path (issue 15).
+"""Agent steps per second of the batched MJX backend against the batch size N, next to the MuJoCo path.
 
     python benchmarks/mjx_throughput.py [--num_envs 1,16,64,256] [--precision float64|float32] [--steps 2]
         [--mujoco_steps 10] [--json out.json]

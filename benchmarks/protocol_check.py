@@ -47,6 +47,7 @@ def check(task: str, spec: str, num_workers: int) -> dict:
     return {"task": task, "policy": spec, "published_a": a, "published_b": b, "old_10_exact": old_cot,
             "a_inside_b": inside(a, b), "b_inside_a": inside(b, a),
             "old_inside_a": inside(old_cot, a), "a_inside_old": inside(a, old_cot),
+            "a_b_overlap": a["low"] <= b["high"] and b["low"] <= a["high"],
             "success_a": evaluate.summarise(machine_a)[0]["success"]["mean"],
             "success_b": evaluate.summarise(machine_b)[0]["success"]["mean"]}
 
@@ -76,12 +77,12 @@ def main(argv=None) -> int:
             with open(tmp, "w") as fh:
                 json.dump(rows, fh, indent=1, allow_nan=False)
             os.replace(tmp, args.output)
-    print("| policy | task | published, machine A | published, machine B | A in B / B in A | old 10 exact | "
-          "old in A / A in old |")
-    print("|---|---|---|---|---|---|---|")
+    print("| policy | task | published, machine A | published, machine B | A in B / B in A | A, B overlap | "
+          "old 10 exact | old in A / A in old |")
+    print("|---|---|---|---|---|---|---|---|")
     for r in rows:
         print(f"| {r['policy']} | {r['task']} | {fmt(r['published_a'])} | {fmt(r['published_b'])} | "
-              f"{r['a_inside_b']} / {r['b_inside_a']} | {fmt(r['old_10_exact'])} | "
+              f"{r['a_inside_b']} / {r['b_inside_a']} | {r.get('a_b_overlap')} | {fmt(r['old_10_exact'])} | "
               f"{r['old_inside_a']} / {r['a_inside_old']} |")
     return 0
 

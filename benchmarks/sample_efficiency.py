@@ -1,4 +1,4 @@
-"""Which learner reaches the tuned gait first? The same wall-clock for every configuration, over seeds (issue 11).
+"""Which learner reaches the tuned gait first? The same wall-clock for every configuration, over seeds.
 
     MUJOCO_GL=egl python benchmarks/sample_efficiency.py --logdir $HOME/bench/se --minutes 30 --seeds 0,1 \
         --configs paper_sac,sac_prior,crossq_prior,droq_prior --parallel 2

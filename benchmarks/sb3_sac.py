@@ -1,4 +1,4 @@
-"""The paper's own stack for the sample-efficiency benchmark: Stable Baselines 3 SAC on the gymnasium id (issue 11).
+"""The paper's own stack for the sample-efficiency benchmark: Stable Baselines 3 SAC on the gymnasium id.
 
     pip install stable-baselines3
     MUJOCO_GL=egl python benchmarks/sb3_sac.py --logdir $HOME/bench/se/sb3_sac_seed0 --seed 0 --minutes 30

@@ -1,4 +1,4 @@
-"""Cost of one agent step against raw MuJoCo on the same model and state (issue 3's speed target: ratio <= 1.10).
+"""Cost of one agent step against raw MuJoCo on the same model and state (the speed target: ratio <= 1.10).
 
     MUJOCO_GL=egl python benchmarks/step_cost.py [--task trot_energy] [--repeats 15]
 

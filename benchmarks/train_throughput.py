@@ -1,4 +1,4 @@
-"""Environment steps per second of the whole SAC training loop against pure environment stepping (issue 4).
+"""Environment steps per second of the whole SAC training loop against pure environment stepping.
 
     MUJOCO_GL=egl python benchmarks/train_throughput.py                 # --num_workers 1 and 2, 400 steps each
     MUJOCO_GL=egl python benchmarks/train_throughput.py --steps 1000 --workers 1
@@ -10,7 +10,7 @@ For each worker count it measures
            steps/s after learning has started, read from its metrics.csv;
 and prints loop / pure (1.0 = the learner is free), 1 - loop / pure, and the share of the loop's wall time spent in
 gradient steps (+ replay sampling + weight sync) measured inside the loop (metrics.csv `time_learn`).
-The issue's target is a learner share <= 25 % at one update per step. Not a test: the numbers depend on the machine
+The target is a learner share <= 25 % at one update per step. Not a test: the numbers depend on the machine
 and on what else runs on it.
 """
 

@@ -1,4 +1,4 @@
-"""Issue 3: Simpson's rule, eq. (6) energies and the Cost of Transport."""
+"""Simpson's rule, eq. (6) energies and the Cost of Transport."""
 
 import numpy as np
 import pytest

@@ -1,4 +1,4 @@
-"""`python -m laelaps_dmc.export`: the ONNX file computes load_policy's action (issue 14).
+"""`python -m laelaps_dmc.export`: the ONNX file computes load_policy's action.
 
 Needs the `onnx` extra (onnx, onnxruntime); skipped without it. ~5 s.
 """

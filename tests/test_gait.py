@@ -9,7 +9,7 @@ from laelaps_dmc import gait, suite
 from laelaps_dmc.control.controller import NOMINAL_LEG_ACTION
 from laelaps_dmc.env.robot import LEGS
 
-#: The nominal action before issue 10: its hind legs touch down about a quarter cycle ahead of the fore legs.
+#: The nominal action before the nominal-gait study: its hind legs touch down about a quarter cycle ahead of the fore legs.
 OLD_NOMINAL_LEG_ACTION = (-0.04, -0.52, 0.06)
 
 
@@ -56,7 +56,7 @@ def test_sampler_takes_one_sample_per_control_tick_and_sees_the_standing_toes():
 
 
 def test_the_nominal_action_trots_and_the_old_one_did_not(tmp_path):
-    """Issue 10: each diagonal pair shares its contact state >= 75 % of t in (1, 5] s (the old nominal: ~49 %)."""
+    """each diagonal pair shares its contact state >= 75 % of t in (1, 5] s (the old nominal: ~49 %)."""
     new = gait.analyse("trot_energy", "nominal", seed=0)
     assert new["samples"] == 2000
     assert new["diagonal_agreement"] >= 0.75, new

@@ -1,4 +1,4 @@
-"""Gymnasium ids through shimmy (issue 14): check_env, the flat eq. (11) observation, episode ends, all ids.
+"""Gymnasium ids through shimmy: check_env, the flat eq. (11) observation, episode ends, all ids.
 
 Needs the `gymnasium` extra (gymnasium, shimmy); skipped without it. ~10 s.
 """

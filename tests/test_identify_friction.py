@@ -1,4 +1,4 @@
-"""Issue 5: drivetrain friction identification (paper section 2.2, eqs. 1-2)."""
+"""drivetrain friction identification (paper section 2.2, eqs. 1-2)."""
 
 import json
 import os

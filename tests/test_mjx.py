@@ -1,4 +1,4 @@
-"""The MJX backend (issue 15) against the MuJoCo path: model, controller, energy, rewards, two full agent steps on
+"""The MJX backend against the MuJoCo path: model, controller, energy, rewards, two full agent steps on
 every paper task, per-environment resets, the TorchRL env and a short SAC run on its batches.
 
 Cost: one compilation of the batched agent step (batch 4, float64: ~40-60 s on the 2-core VM), shared by every test

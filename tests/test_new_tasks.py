@@ -1,4 +1,4 @@
-"""Issue 13: trot_energy_gains, slope_trot_energy, rough_trot_energy and domain randomisation."""
+"""trot_energy_gains, slope_trot_energy, rough_trot_energy and domain randomisation."""
 
 import mujoco
 import numpy as np

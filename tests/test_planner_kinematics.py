@@ -1,4 +1,4 @@
-"""Issue 3: the half-ellipse planner (eqs. 3-5) and the leg IK / FK through the parallelogram."""
+"""the half-ellipse planner (eqs. 3-5) and the leg IK / FK through the parallelogram."""
 
 import numpy as np
 import pytest

@@ -1,4 +1,4 @@
-"""Issue 2: the Laelaps II Entity, its drivetrain and the arenas, tested on the physics."""
+"""the Laelaps II Entity, its drivetrain and the arenas, tested on the physics."""
 
 import dataclasses
 

@@ -1,4 +1,4 @@
-"""Offscreen rollouts (issue 6): videos, strips, render-invariance of the trajectory, clear errors.
+"""Offscreen rollouts: videos, strips, render-invariance of the trajectory, clear errors.
 
 Small sizes (64x48, 1 s at 10-30 fps, some without shadows) because the CI renders with Mesa llvmpipe on 2 cores.
 """

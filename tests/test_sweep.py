@@ -1,4 +1,4 @@
-"""`python -m laelaps_dmc.sweep` (issue 12): a two-trial sweep on local Ray, its results.csv, --resume, bad flags.
+"""`python -m laelaps_dmc.sweep`: a two-trial sweep on local Ray, its results.csv, --resume, bad flags.
 
 The sweep is tiny: 30 agent steps per trial with 10-step episodes (time_limit 5 s), learning from step 20 with a
 1000-row buffer, a 1-episode final evaluation. One module fixture runs it (Ray's start-up is ~10 s); the tests that

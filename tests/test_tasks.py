@@ -1,4 +1,4 @@
-"""Issue 3: the trotting tasks through the environment: rates, observations, reward, episodes, suite, viewer."""
+"""the trotting tasks through the environment: rates, observations, reward, episodes, suite, viewer."""
 
 import mujoco
 import numpy as np

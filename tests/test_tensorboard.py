@@ -1,4 +1,4 @@
-"""TensorBoard logging of `python -m laelaps_dmc.train` (issue 14): event files are written and every scalar reads
+"""TensorBoard logging of `python -m laelaps_dmc.train`: event files are written and every scalar reads
 back, with the same steps and values as metrics.csv.
 
 Needs the `tensorboard` extra; skipped without it. One tiny run: 40 agent steps of 10-step episodes (time_limit

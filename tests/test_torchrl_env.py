@@ -1,4 +1,4 @@
-"""The TorchRL environment, the SAC pieces, policy files and the replay buffer's checkpoint state (issue 4)."""
+"""The TorchRL environment, the SAC pieces, policy files and the replay buffer's checkpoint state."""
 
 import os
 

@@ -1,4 +1,4 @@
-"""`python -m laelaps_dmc.train`: a tiny CPU run, its outputs, kill + resume, and fast failures (issue 4).
+"""`python -m laelaps_dmc.train`: a tiny CPU run, its outputs, kill + resume, and fast failures.
 
 Runs are short: 10-step episodes (time_limit 5 s), learning from step 50, a 1000-row buffer. One agent step costs
 ~60 ms of physics, so each run is ~10-25 s including the imports.

@@ -1,4 +1,4 @@
-"""`python -m laelaps_dmc.view` (issue 14): the policy plumbing headless, and the real window under Xvfb.
+"""`python -m laelaps_dmc.view`: the policy plumbing headless, and the real window under Xvfb.
 
 The plumbing tests drive `PolicyPlayback` with dm_control's own viewer `Runtime` (the object the window ticks), so
 everything up to the GLFW window runs without a display. The Xvfb test opens the real viewer (MUJOCO_GL=glfw) and

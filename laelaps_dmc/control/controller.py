@@ -27,7 +27,7 @@ ACTION_UPPER_PER_LEG = np.array([0.10, -0.45, 0.10])
 ACTION_LOWER = np.tile(ACTION_LOWER_PER_LEG, 4)
 ACTION_UPPER = np.tile(ACTION_UPPER_PER_LEG, 4)
 #: The constant trotting action of `Trot.nominal_action` (x0, y0, a) per leg [m]: a robust trot (each diagonal pair
-#: shares contact state >= 82 % of t in (1, 5] s, goal reached from seeds 0-9; BUILD_NOTES "Nominal action", issue 10).
+#: shares contact state >= 82 % of t in (1, 5] s, goal reached from seeds 0-9; BUILD_NOTES "Nominal action").
 NOMINAL_LEG_ACTION = np.array([-0.08, -0.54, 0.07])
 #: The stance the episode starts from (the `home` keyframe of assets/scene.xml): the planner's t = 0 targets of
 #: this action, toes 2 mm above the ground. Fixed, so that a new nominal action does not move the initial state.

@@ -250,7 +250,7 @@ class RunConfig:
 #: "sample_efficient": the winner of benchmarks/sample_efficiency.py (its `sac_prior_held`; BUILD_NOTES.md, "Sample
 #: efficiency"): the paper's SAC whose untrained policy acts the tuned gait (agents/tuned_gait) and explores near it,
 #: with 2000 critic-only updates first, a lower initial entropy coefficient, and TD3+BC's term holding it near the
-#: gait (prior_weight 0.4). Issue 12's campaign ran it before prior_weight was part of it (prior_weight 0): those
+#: gait (prior_weight 0.4). The reward-variant campaign ran it before prior_weight was part of it (prior_weight 0): those
 #: runs' config.json files say so, and their agents' READMEs give the flag.
 PRESETS: Dict[str, Dict[str, Any]] = {
     "paper": {},

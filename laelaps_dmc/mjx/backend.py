@@ -1,4 +1,4 @@
-"""A batched MJX backend: N Laelaps II robots stepped together in JAX (issue 15).
+"""A batched MJX backend: N Laelaps II robots stepped together in JAX.
 
 The same agent step as the MuJoCo path (`docs/architecture.md`, "One agent step as data"), written in JAX so that
 one `jax.jit`-compiled program advances a whole batch:
