@@ -223,8 +223,12 @@ def group_label(row: Dict) -> str:
 
 # ----------------------------------------------------------------------------------------------------- shipping
 
-def ship(row: Dict, agents_dir: str) -> str:
-    """Copies one trial to agents/<task>/ with its evaluation, curve and README; returns the directory."""
+def ship(row: Dict, agents_dir: str, protocol: Dict = None) -> str:
+    """Copies one trial to agents/<task>/ with its evaluation, curve and README; returns the directory.
+
+    `protocol` ({"episodes", "replicates"}) re-evaluates the shipped actor with the published protocol's seeds and
+    perturbation (`evaluate.PUBLISHED`, by default its episode and replicate counts too), on the task's own settings;
+    None copies the trial's own evaluation (the sweep's protocol)."""
     src, out = row["trial_dir"], os.path.join(agents_dir, row["task"])
     os.makedirs(out, exist_ok=True)
     # The actor the final evaluation scored: policy.pt, or best_policy.pt under `sweep --final_policy best`.
@@ -234,24 +238,32 @@ def ship(row: Dict, agents_dir: str) -> str:
     plot_training.plot(out, os.path.join(out, "learning_curve.png"), title=f"{row['task']}, {row['trial']}")
     with open(os.path.join(src, sweep.EVALUATION_FILE)) as f:
         data = json.load(f)
-    report = data["evaluation"]
+    if protocol is None:
+        report = data["evaluation"]
+        seeds = report["seeds"]
+        command = (f"python -m laelaps_dmc.evaluate --task {row['task']} --policy agents/{row['task']}/policy.pt "
+                   f"--episodes {len(seeds)} --seed {seeds[0]} --replicates 1 --output_dir agents/{row['task']}")
+    else:
+        p = {**evaluate.PUBLISHED, **protocol}
+        report = evaluate.evaluate(row["task"], os.path.join(out, "policy.pt"), p["episodes"], p["seed"],
+                                   replicates=p["replicates"], perturbation=p["perturbation"], num_workers=2)
+        extra = "".join(f" --{k} {p[k]}" for k in ("episodes", "replicates") if p[k] != evaluate.PUBLISHED[k])
+        command = (f"python -m laelaps_dmc.evaluate --task {row['task']} --policy agents/{row['task']}/policy.pt"
+                   f"{extra} --output_dir agents/{row['task']}")
     report["label"] = row["task"]
     with open(os.path.join(out, "evaluation.json"), "w") as f:
         f.write(evaluate.report_json([report]))
     evaluate.plot([report], os.path.join(out, "evaluation.png"))
-    seeds = report["seeds"]
-    command = (f"python -m laelaps_dmc.evaluate --task {row['task']} --policy agents/{row['task']}/policy.pt "
-               f"--episodes {len(seeds)} --seed {seeds[0]} --output_dir agents/{row['task']}")
     with open(os.path.join(out, "report.md"), "w") as f:
         f.write(evaluate.report_markdown([report], row["task"], command))
     with open(os.path.join(out, "README.md"), "w") as f:
-        f.write(_agent_readme(row, data, command))
+        f.write(_agent_readme(row, data, command, report))
     return out
 
 
-def _agent_readme(row: Dict, data: Dict, command: str) -> str:
-    cot = statistics.format_interval({"mean": row["cost_of_transport"], "low": row["cost_of_transport_low"],
-                                      "high": row["cost_of_transport_high"]})
+def _agent_readme(row: Dict, data: Dict, command: str, report: Dict) -> str:
+    s, ci = report["summary"], report["ci95"]
+    cot = statistics.format_interval({"mean": s["cost_of_transport"]["mean"], **ci["cost_of_transport"]})
     flags = row.get("flags") or {}
     kept = row.get("policy") == "best_policy.pt"
     actor = ("the trial's best_policy.pt, the actor of its lowest-CoT training evaluation that reached every goal "
@@ -263,9 +275,9 @@ def _agent_readme(row: Dict, data: Dict, command: str) -> str:
             f"of wall-clock on the 2-core development machine.\n\n"
             f"* `policy.pt`: {actor}, deterministic (`laelaps_dmc.load_policy`); `config.json`: every training "
             f"setting; `metrics.csv`: its training log, drawn in `learning_curve.png`.\n"
-            f"* `evaluation.json` / `report.md` / `evaluation.png`: the final evaluation, "
-            f"{row['eval_episodes']} deterministic episodes, seeds {row['eval_seeds']}: CoT {cot}, reached the "
-            f"goal in {100 * row['success']:.0f} % of them, max |yaw| {row['max_abs_yaw']:.3f} rad. Reproduce "
+            f"* `evaluation.json` / `report.md` / `evaluation.png`: the final evaluation: "
+            f"{evaluate.protocol_text(report)} CoT {cot}, reached the goal in "
+            f"{100 * s['success']['mean']:.0f} % of them, max |yaw| {s['max_abs_yaw']['mean']:.3f} rad. Reproduce "
             f"with `{command}`.\n"
             f"* Retrain with `{retrain_command(row)}` (the sweep ran the same configuration; see config.json).\n")
 
@@ -468,7 +480,9 @@ def report(args) -> int:
             if len(held) >= args.min_seeds:
                 ready["trot_energy"] = held
             medians = {t: median_seed(rows) for t, rows in ready.items()}
-            shipped = {t: ship(row, args.agents_dir) for t, row in medians.items()}
+            protocol = None if args.ship_protocol == "trial" else {
+                k: v for k, v in (("episodes", args.ship_episodes), ("replicates", args.ship_replicates)) if v}
+            shipped = {t: ship(row, args.agents_dir, protocol) for t, row in medians.items()}
             sections.append("Shipped (median seed by CoT): " + (", ".join(
                 f"`{os.path.relpath(p, ROOT)}` (seed {medians[t]['seed']})" for t, p in shipped.items())
                 or "none") + "\n")
@@ -529,6 +543,13 @@ def parse(argv=None):
                         "learner held near the prior; with --ship its trot_energy median at the paper's w_en (given "
                         "--min_seeds seeds) is shipped as agents/trot_energy/")
     parser.add_argument("--ship", action="store_true", help="copy each variant's median seed to agents/<task>/")
+    parser.add_argument("--ship_protocol", choices=("published", "trial"), default="published",
+                        help="the shipped evaluation: the published protocol (laelaps_dmc.evaluate.PUBLISHED, "
+                             "re-run on the shipped actor) or the trial's own evaluation")
+    parser.add_argument("--ship_episodes", type=int, default=None, help="seeds of the published protocol's run "
+                        "(default: PUBLISHED's)")
+    parser.add_argument("--ship_replicates", type=int, default=None, help="perturbed starts per seed (default: "
+                        "PUBLISHED's)")
     parser.add_argument("--min_seeds", type=int, default=3,
                         help="ship a variant only once it has this many finished seeds (the campaign asks for 3)")
     parser.add_argument("--agents_dir", default=os.path.join(ROOT, "agents"))
@@ -538,6 +559,9 @@ def parse(argv=None):
     parser.add_argument("--seed", type=int, default=100, help="first seed of the Figs. 5-7 evaluation")
     parser.add_argument("--num_workers", type=int, default=1)
     args = parser.parse_args(argv)
+    for name in ("ship_episodes", "ship_replicates"):
+        if getattr(args, name) is not None and getattr(args, name) < 1:
+            parser.error(f"--{name}={getattr(args, name)} must be >= 1")
     if args.episodes < 1:
         parser.error(f"--episodes={args.episodes} must be >= 1")
     if args.min_seeds < 1:

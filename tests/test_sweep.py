@@ -92,7 +92,8 @@ def test_campaign_report_ships_the_median_seed_and_writes_the_tables(swept, tmp_
     logdir, _ = swept
     out, agents = tmp_path / "results", tmp_path / "agents"
     common = ["--variants", logdir, "--ship", "--agents_dir", str(agents), "--results_csv",
-              str(tmp_path / "results.csv"), "--output", str(out), "--episodes", "1"]
+              str(tmp_path / "results.csv"), "--output", str(out), "--episodes", "1", "--ship_episodes", "1",
+              "--ship_replicates", "2"]
     # Two seeds are not the 3 a variant needs before its median ships: nothing is copied, and the tables say so.
     assert campaign_report.report(campaign_report.parse(common)) == 0
     assert not agents.exists() or not any(agents.iterdir())
@@ -107,7 +108,10 @@ def test_campaign_report_ships_the_median_seed_and_writes_the_tables(swept, tmp_
     assert shipped["seed"] == cots[0][1]  # the lower middle of two seeds
     for name in ("policy.pt", "evaluation.json", "report.md", "evaluation.png", "learning_curve.png", "README.md"):
         assert (agents / "trot_energy" / name).is_file(), name
-    _strict_json(agents / "trot_energy" / "evaluation.json")
+    shipped_eval = _strict_json(agents / "trot_energy" / "evaluation.json")[0]
+    # shipped with the published protocol's seeds and perturbation, re-run on the shipped actor
+    assert [(e["seed"], e["replicate"]) for e in shipped_eval["episodes"]] == [(100, 0), (100, 1)]
+    assert shipped_eval["perturbation"] == 1e-6 and "--replicates 2" in (agents / "trot_energy" / "README.md").read_text()
     tables = (out / "tables.md").read_text()
     assert "Fig. 8b" in tables and "w_en front" in tables and "nan" not in tables.lower()
     assert "What training changed" in tables and tables.count("| variants | trot_energy |") >= 4  # runs + start/end
