@@ -145,3 +145,21 @@ def test_evaluate_reports_a_policy_made_with_another_mujoco_once(tmp_path):
     assert result["versions"] == versions.physics_versions()
     assert evaluate.evaluate("trot", same, 1, task_kwargs={"time_limit": 1.0})["version_mismatch"] is None
     assert evaluate.evaluate("trot", "nominal", 1, task_kwargs={"time_limit": 1.0})["version_mismatch"] is None
+
+
+def test_a_policy_re_evaluated_on_the_installed_stack_does_not_warn(tmp_path):
+    """A policy trained on another MuJoCo whose evaluation beside it was made on the installed one: its numbers are
+    this stack's, so no warning; an evaluation from another stack does not silence it."""
+    folder = tmp_path / "agent"
+    folder.mkdir()
+    path = _policy_file(folder / "policy.pt", versions=_installed(mujoco="0.0.0"))
+    evaluation = folder / "evaluation.json"
+    evaluation.write_text(json.dumps([{"policy": "agents/agent/policy.pt", "versions": _installed()}]))
+    _, caught = _caught(load_policy, path)
+    assert caught == []
+    evaluation.write_text(json.dumps([{"policy": "agents/agent/policy.pt", "versions": _installed(mujoco="0.0.1")}]))
+    _, caught = _caught(load_policy, path)
+    assert len(caught) == 1 and "mujoco 0.0.0" in str(caught[0].message)
+    evaluation.write_text(json.dumps([{"policy": "agents/other/best_policy.pt", "versions": _installed()}]))
+    _, caught = _caught(load_policy, path)  # an evaluation of another file says nothing about this one
+    assert len(caught) == 1

@@ -185,8 +185,34 @@ def load_policy(path, device="cpu") -> Policy:
         raise ValueError(f"policy file {path} has version {data['version']}; this laelaps_dmc reads <= "
                          f"{POLICY_VERSION}")
     policy = Policy(data, device=device, path=path)
-    versions_lib.version_mismatch_warning(policy.versions, path)
+    if evaluated_versions(path) != versions_lib.physics_versions():  # numbers beside it made on this stack: no doubt
+        versions_lib.version_mismatch_warning(policy.versions, path)
     return policy
+
+
+#: The evaluation files a policy's numbers are kept in, beside it (agents/<task>/, a tool's --output_dir).
+EVALUATION_FILES = ("evaluation.json", "report.json")
+
+
+def evaluated_versions(path) -> Optional[dict]:
+    """The mujoco / dm-control versions of the evaluation beside policy file `path` that scored it
+    (`EVALUATION_FILES`, the entry whose "policy" names this file's name), None when there is none or it records none.
+
+    A policy trained with one MuJoCo and re-evaluated with the installed one (as the dependency drift check does
+    before the pins move) has numbers that hold for the installed stack, so `load_policy` does not warn about it."""
+    folder, name = os.path.split(os.path.abspath(os.fspath(path)))
+    for filename in EVALUATION_FILES:
+        try:
+            with open(os.path.join(folder, filename)) as f:
+                entries = json.load(f)
+        except (OSError, ValueError):
+            continue
+        for entry in entries if isinstance(entries, list) else []:
+            if isinstance(entry, Mapping) and os.path.basename(str(entry.get("policy", ""))) == name:
+                found = versions_lib.recorded_physics_versions(entry.get("versions"))
+                if found is not None:
+                    return found
+    return None
 
 
 # ------------------------------------------------------------------------------------------- policies by name
