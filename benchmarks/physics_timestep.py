@@ -1,10 +1,11 @@
 """How coarse may the physics step be for training? The gait's and the agents' results at 0.2 (the paper's 5 kHz),
 0.25, 0.4 and 0.5 ms, and the wall-clock of an agent step.
 
-    python benchmarks/physics_timestep.py --output benchmarks/results/physics_timestep.json
+    python benchmarks/physics_timestep.py --output benchmarks/results/physics_timestep_10exact.json
+    python benchmarks/physics_timestep.py --episodes 20 --replicates 3 --output benchmarks/results/physics_timestep.json
 
 For each physics timestep and each policy (the nominal gait, the tuned gait, the shipped agents on their tasks): 10
-seeded episodes (seeds 100-109, the evaluation seeds) -> CoT, speed, success, and each one's relative change from
+seeded episodes (seeds 100-109, the evaluation seeds; or the published protocol with --episodes 20 --replicates 3) -> CoT, speed, success, and each one's relative change from
 0.2 ms; then the median wall-clock of one agent step (the nominal action, after a warm-up) at each timestep. The
 controller (500 Hz) and the agent (2 Hz) keep their rates: only the substeps per PV tick change (10, 8, 5, 4).
 A timestep qualifies for training when every policy's CoT and speed stay within 2 % of 0.2 ms and its success rate
@@ -50,14 +51,17 @@ def step_seconds(physics_timestep: float, steps: int = 20) -> float:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--output", default=None, help="write the rows as JSON here (one row at a time)")
-    ap.add_argument("--episodes", type=int, default=10)
+    ap.add_argument("--episodes", type=int, default=10, help="seeds per policy (from 100)")
+    ap.add_argument("--replicates", type=int, default=1, help="perturbed starts per seed (the published protocol: "
+                    "--episodes 20 --replicates 3)")
     ap.add_argument("--num_workers", type=int, default=2)
     args = ap.parse_args(argv)
     rows = []
     for dt in TIMESTEPS:
         for task, spec in POLICIES:
             r = evaluate.evaluate(task, spec, args.episodes, 100, task_kwargs={"physics_timestep": dt},
-                                  num_workers=args.num_workers)
+                                  num_workers=args.num_workers, replicates=args.replicates,
+                                  perturbation=evaluate.PUBLISHED["perturbation"] if args.replicates > 1 else 0.0)
             s = r["summary"]
             rows.append({"physics_timestep": dt, "task": task, "policy": spec,
                          "cost_of_transport": s["cost_of_transport"]["mean"], "speed": s["speed"]["mean"],
