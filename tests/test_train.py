@@ -382,3 +382,13 @@ def test_resume_warns_once_when_the_run_was_made_with_another_mujoco(tiny_run, t
     config = json.load(open(os.path.join(copy, "config.json")))
     assert config["versions"]["mujoco"] == versions.physics_versions()["mujoco"]
     assert config["versions_at_start"]["mujoco"] == "0.0.0"
+
+
+def test_the_progress_bar_shows_the_last_evaluation():
+    """Beside tqdm's steps/s and time left: the last evaluation's CoT and goal rate, or nothing before one ran."""
+    from laelaps_dmc.training.loop import eval_postfix
+
+    assert eval_postfix({}) == {}
+    assert eval_postfix({"cost_of_transport": 0.9012, "success": 0.8, "return": 12.0}) == {"eval_CoT": "0.90",
+                                                                                          "goals": "80%"}
+    assert eval_postfix({"cost_of_transport": None, "success": 0.0}) == {"eval_CoT": "-", "goals": "0%"}

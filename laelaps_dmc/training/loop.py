@@ -128,7 +128,20 @@ def _show_progress(pbar, run: Run, n: int):
                    "CoT": "-" if cot is None else f"{cot:.2f}"}  # undefined until an episode moves forward
     if run.stats["last_losses"].get("alpha") is not None:
         postfix["alpha"] = f"{run.stats['last_losses']['alpha']:.3f}"
+    postfix.update(eval_postfix(run.stats["last_eval"]))
     pbar.set_postfix(postfix, refresh=False)
+
+
+def eval_postfix(last_eval) -> dict:
+    """The last periodic evaluation for the progress bar (tqdm already shows steps/s and the time left): its mean
+    CoT ("-" when no episode moved forward) and the share of its episodes that reached the goal."""
+    if not last_eval:
+        return {}
+    cot, success = last_eval.get("cost_of_transport"), last_eval.get("success")
+    out = {"eval_CoT": "-" if cot is None else f"{cot:.2f}"}
+    if success is not None:
+        out["goals"] = f"{100 * success:.0f}%"
+    return out
 
 
 class _TrainClock:
