@@ -5,6 +5,8 @@
     MUJOCO_GL=egl python benchmarks/sample_efficiency.py --logdir $HOME/bench/se --minutes 30 --seeds 0,1 \
         --configs paper_sac_2w,sb3_sac --parallel 1          # the stacks compared, each alone on the machine
     MUJOCO_GL=egl python benchmarks/sample_efficiency.py --logdir $HOME/bench/se --report_only   # tables + plot
+    MUJOCO_GL=egl python benchmarks/sample_efficiency.py --from_scratch --logdir $HOME/bench/scratch --minutes 30 \
+        --seeds 0,1 --parallel 2                # random actors, no prior: each learner at 5 kHz and at 0.4 ms
 
 Each (configuration, seed) is one `python -m laelaps_dmc.train` run on trot_energy with `--max_train_seconds`
 (the same training wall-clock for all, evaluations excluded) and an evaluation on 5 fixed seeded episodes every
@@ -64,7 +66,22 @@ CONFIGS: Dict[str, List[str]] = {
     # Both use the whole machine, so they run alone: --configs paper_sac_2w,sb3_sac --parallel 1.
     "paper_sac_2w": ["--num_workers", "2"],
     "sb3_sac": None,  # benchmarks/sb3_sac.py
+    # From scratch (--from_scratch): a random actor over the eq. (10) box, no action prior, no prior term. Each learner
+    # at its own defaults (paper_sac above; CrossQ and DroQ: learners.py DEFAULTS), SAC at a higher update-to-data
+    # ratio, and the tuned setting every learner shares: training physics at 0.4 ms (1.79x cheaper agent steps;
+    # evaluations at 5 kHz).
+    "sac_utd2": ["--utd_ratio", "2"],
+    "crossq_scratch": ["--algo", "crossq"],
+    "droq_scratch": ["--algo", "droq"],
+    "sac_coarse": ["--train_physics_timestep", "0.0004"],
+    "sac_utd2_coarse": ["--utd_ratio", "2", "--train_physics_timestep", "0.0004"],
+    "crossq_coarse": ["--algo", "crossq", "--train_physics_timestep", "0.0004"],
+    "droq_coarse": ["--algo", "droq", "--train_physics_timestep", "0.0004"],
 }
+#: The from-scratch race (--from_scratch): its configurations, and its own target (every goal at CoT <= 1.2).
+FROM_SCRATCH = ("paper_sac", "sac_coarse", "crossq_scratch", "crossq_coarse", "sac_utd2", "sac_utd2_coarse",
+                "droq_scratch", "droq_coarse")
+FROM_SCRATCH_COT = 1.2
 EVAL_EPISODES = 5
 
 
@@ -168,7 +185,10 @@ def report(args):
             runs.append((config, seed, rows))
     write_csv(os.path.join(args.logdir, "evaluations.csv"), all_rows)
     plot(os.path.join(args.logdir, "sample_efficiency.png"), all_rows, args.configs, cot)
-    for name, value in ((f"the tuned gait's CoT {cot:.3f}", cot), (f"the paper's CoT {PAPER_COT}", PAPER_COT)):
+    targets = [(f"the tuned gait's CoT {cot:.3f}", cot), (f"the paper's CoT {PAPER_COT}", PAPER_COT)]
+    if args.from_scratch:
+        targets.insert(1, (f"the from-scratch target {FROM_SCRATCH_COT}", FROM_SCRATCH_COT))
+    for name, value in targets:
         print(f"\ntarget: every evaluation episode reaches the goal at CoT <= {value:.3f} ({name})")
         print("| config | seed | trained (min) | env steps | minutes to target | env steps to target | "
               "last evaluation: CoT, reached the goal |")
@@ -211,6 +231,30 @@ def report(args):
         if share is not None:
             print(f"| {config} | {seed} | {share['time_collect']:.0f} | {share['time_learn']:.0f} | "
                   f"{100 * share['learner_share']:.0f} % |")
+    transfer_gap_table(runs, args.logdir)
+
+
+def transfer_gap_table(runs, logdir: str):
+    """The runs that trained at a coarser physics step: their final actor at that step and at 5 kHz."""
+    rows = []
+    for config, seed, _ in runs:
+        path = os.path.join(run_dir(logdir, config, seed), "transfer_gap.json")
+        if os.path.isfile(path):
+            with open(path) as f:
+                rows.append((config, seed, json.load(f)))
+    if not rows:
+        return
+    print("\nthe transfer gap of the runs trained at a coarser physics step (the final actor on the run's 5 evaluation "
+          "episodes at the training step and at the task's 5 kHz)")
+    print("| config | seed | step [ms] | CoT at the training step | CoT at 5 kHz | relative gap | goals: training step "
+          "-> 5 kHz |")
+    print("|---|---|---|---|---|---|---|")
+    fmt = lambda v, f="{:.3f}": "-" if v is None else f.format(v)  # noqa: E731
+    for config, seed, gap in rows:
+        a, b = gap["at_train_physics_timestep"], gap["at_eval_physics_timestep"]
+        print(f"| {config} | {seed} | {1e3 * gap['train_physics_timestep']:g} | {fmt(a['cost_of_transport'])} | "
+              f"{fmt(b['cost_of_transport'])} | {fmt(gap['cost_of_transport_relative_gap'], '{:+.1%}')} | "
+              f"{fmt(a['success'], '{:.0%}')} -> {fmt(b['success'], '{:.0%}')} |")
 
 
 def learner_share(path: str) -> Optional[dict]:
@@ -286,13 +330,22 @@ def parse(argv=None):
     parser.add_argument("--minutes", type=float, default=30.0, help="training wall-clock per run [min]")
     parser.add_argument("--eval_minutes", type=float, default=3.0, help="minutes of training between evaluations")
     parser.add_argument("--seeds", default="0,1")
-    parser.add_argument("--configs", default="paper_sac,sac_prior,crossq_prior,droq_prior,sb3_sac")
+    parser.add_argument("--configs", default=None, help="default: paper_sac,sac_prior,crossq_prior,droq_prior,sb3_sac "
+                        "(with --from_scratch: " + ",".join(FROM_SCRATCH) + ")")
+    parser.add_argument("--from_scratch", action="store_true",
+                        help="the from-scratch race: random actors, no prior; its configurations and CoT target")
     parser.add_argument("--parallel", type=int, default=2, help="runs at a time (one core each)")
     parser.add_argument("--target_cot", type=float, default=None, help="default: the tuned gait's CoT")
     parser.add_argument("--report_only", action="store_true")
     args = parser.parse_args(argv)
     args.seeds = [int(s) for s in args.seeds.split(",")]
+    if args.configs is None:
+        args.configs = ",".join(FROM_SCRATCH if args.from_scratch else
+                                ("paper_sac", "sac_prior", "crossq_prior", "droq_prior", "sb3_sac"))
     args.configs = [c for c in args.configs.split(",") if c]
+    with_prior = [c for c in args.configs if "--action_prior" in (CONFIGS[c] or [])]
+    if args.from_scratch and with_prior:
+        parser.error(f"--from_scratch runs start from a random actor: {with_prior} have an action prior")
     unknown = [c for c in args.configs if c not in CONFIGS]
     if unknown:
         parser.error(f"unknown --configs {unknown}; valid: {sorted(CONFIGS)}")

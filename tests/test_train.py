@@ -392,3 +392,38 @@ def test_the_progress_bar_shows_the_last_evaluation():
     assert eval_postfix({"cost_of_transport": 0.9012, "success": 0.8, "return": 12.0}) == {"eval_CoT": "0.90",
                                                                                           "goals": "80%"}
     assert eval_postfix({"cost_of_transport": None, "success": 0.0}) == {"eval_CoT": "-", "goals": "0%"}
+
+
+def test_coarse_training_physics_evaluates_at_5khz_and_reports_the_transfer_gap(tmp_path):
+    """--train_physics_timestep: the training episodes run at 0.4 ms, every evaluation at the task's 0.2 ms, and the
+    end of the run measures the final actor at both steps."""
+    from laelaps_dmc.training import build
+    cfg = config_lib.RunConfig(train_physics_timestep=0.0004, logdir=str(tmp_path / "unused"))
+    train_env = suite.load("laelaps", "trot_energy", task_kwargs=build.env_arguments(cfg, training=True)["task_kwargs"])
+    eval_env = suite.load("laelaps", "trot_energy", task_kwargs=build.env_arguments(cfg)["task_kwargs"])
+    assert train_env.physics.model.opt.timestep == pytest.approx(0.0004)
+    assert eval_env.physics.model.opt.timestep == pytest.approx(0.0002)
+
+    logdir = str(tmp_path / "run")
+    proc = _run("--total_steps", "60", "--logdir", logdir, "--eval_every", "0", "--checkpoint_every", "1000",
+                "--train_physics_timestep", "0.0004", *TINY)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert "transfer gap" in proc.stdout
+    gap = json.load(open(os.path.join(logdir, "transfer_gap.json")))
+    assert gap["train_physics_timestep"] == pytest.approx(0.0004)
+    assert gap["eval_physics_timestep"] == pytest.approx(0.0002)
+    final_eval = [r for r in _rows(logdir) if r["kind"] == "eval"][-1]
+    # The 5 kHz side is the run's own final evaluation; the 0.4 ms side is another physics, so another episode.
+    assert gap["at_eval_physics_timestep"]["return"] == pytest.approx(float(final_eval["return"]))
+    assert gap["at_train_physics_timestep"]["return"] != gap["at_eval_physics_timestep"]["return"]
+    assert json.load(open(os.path.join(logdir, "config.json")))["train_physics_timestep"] == pytest.approx(0.0004)
+
+
+def test_a_training_physics_timestep_that_does_not_divide_the_pv_period_is_a_flag_error(tmp_path):
+    proc = _run("--total_steps", "60", "--logdir", str(tmp_path / "run"), "--train_physics_timestep", "0.0003",
+                *TINY)
+    assert proc.returncode == 2, proc.stderr[-2000:]
+    assert "--train_physics_timestep=0.0003" in proc.stderr and "whole multiple" in proc.stderr
+    assert "Traceback" not in proc.stderr
+    proc = _run("--logdir", str(tmp_path / "mjx"), "--backend", "mjx", "--train_physics_timestep", "0.0004", *TINY)
+    assert proc.returncode == 2 and "train_physics_timestep" in proc.stderr and "Traceback" not in proc.stderr

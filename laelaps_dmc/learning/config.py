@@ -155,6 +155,11 @@ class RunConfig:
     """Physics of the training environments: mujoco (C MuJoCo, num_workers processes) or mjx (one batched MJX
     program of num_envs robots on JAX's default device, `laelaps_dmc.mjx.backend`; the paper's four level-ground tasks;
     evaluation stays on MuJoCo)."""
+    train_physics_timestep: float = 0.0
+    """MuJoCo step of the training environments [s] (0: the task's own, the paper's 0.2 ms). A coarser step makes an
+    agent step cheaper (0.4 ms: 1.79x; BUILD_NOTES.md, "A coarser physics step for training?"); every evaluation,
+    best_policy.pt's choice and the shipped numbers stay at the task's step, and the end of the run writes the
+    transfer gap (transfer_gap.json: the final actor at both steps). pv_timestep must be a whole multiple of it."""
     num_envs: int = 1
     """Robots per MJX batch (--backend mjx); frames_per_batch must be a multiple of it."""
     async_collection: bool = False
@@ -194,11 +199,14 @@ class RunConfig:
                      "checkpoint_every"):
             if int(getattr(self, name)) < 1:
                 raise ValueError(f"{name}={getattr(self, name)!r} must be an integer >= 1")
-        for name in ("eval_every_seconds", "max_train_seconds"):
+        for name in ("eval_every_seconds", "max_train_seconds", "train_physics_timestep"):
             if not math.isfinite(getattr(self, name)) or getattr(self, name) < 0:
                 raise ValueError(f"{name}={getattr(self, name)!r} must be a finite number of seconds >= 0")
         if self.backend not in BACKENDS:
             raise ValueError(f"backend={self.backend!r}; valid backends: {list(BACKENDS)}")
+        if self.backend == "mjx" and self.train_physics_timestep:
+            raise ValueError(f"train_physics_timestep={self.train_physics_timestep} needs backend='mujoco': the MJX "
+                             "model keeps assets/scene.xml's step")
         if self.backend == "mjx" and (self.frames_per_batch % self.num_envs or self.num_workers != 1
                                       or self.async_collection):
             raise ValueError(f"backend='mjx' batches num_envs={self.num_envs} robots in one process: frames_per_batch "
@@ -261,7 +269,8 @@ PRESETS: Dict[str, Dict[str, Any]] = {
 LEARNER_FIELDS = tuple(f.name for f in dataclasses.fields(LearnerConfig))
 RUN_FIELDS = tuple(f.name for f in dataclasses.fields(RunConfig) if f.name != "learner")
 #: Fields that define what a run learns: on --resume a different value is an error (the rest may change).
-IDENTITY_FIELDS = ("task", "seed", "task_kwargs", "environment_kwargs") + LEARNER_FIELDS
+IDENTITY_FIELDS = ("task", "seed", "task_kwargs", "environment_kwargs",
+                   "train_physics_timestep") + LEARNER_FIELDS
 
 
 def _plain(value):

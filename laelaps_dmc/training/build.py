@@ -15,26 +15,41 @@ from laelaps_dmc.training.logdir import CHECKPOINT_FILE, CONFIG_FILE, REPLAY_DIR
 from laelaps_dmc.training.run import Run
 
 
-def env_arguments(cfg: RunConfig) -> Dict[str, Any]:
-    """`torchrl_env.make_env` keyword arguments of the run: task and environment kwargs, the action prior [m]."""
+def env_arguments(cfg: RunConfig, training: bool = False) -> Dict[str, Any]:
+    """`torchrl_env.make_env` keyword arguments of the run: task and environment kwargs, the action prior [m].
+
+    training: those of the training environments, at --train_physics_timestep when it is set (the evaluation
+    environment always runs at the task's own step)."""
     from laelaps_dmc.learning import action_prior
+    task_kwargs = training_task_kwargs(cfg) if training else dict(cfg.task_kwargs)
     try:
-        task = suite.build_task(cfg.task, **cfg.task_kwargs)
+        task = suite.build_task(cfg.task, **task_kwargs)
     except (TypeError, ValueError) as e:
-        raise cli.FlagError(f"cannot build task {cfg.task!r} with --task_kwargs={cfg.task_kwargs}: {e}") from None
+        flag = (f"--train_physics_timestep={cfg.train_physics_timestep}" if training and cfg.train_physics_timestep
+                else f"--task_kwargs={cfg.task_kwargs}")
+        raise cli.FlagError(f"cannot build task {cfg.task!r} with {flag}: {e}") from None
     spec = task.action_spec(None)
     try:
         prior = action_prior.resolve(cfg.learner.action_prior, spec.minimum, spec.maximum, task.nominal_action)
     except (ValueError, FileNotFoundError) as e:
         raise cli.FlagError(f"--action_prior={cfg.learner.action_prior!r}: {e}") from None
-    return {"task_kwargs": cfg.task_kwargs, "environment_kwargs": cfg.environment_kwargs,
+    return {"task_kwargs": task_kwargs, "environment_kwargs": cfg.environment_kwargs,
             "action_prior": None if prior is None else prior.tolist()}
+
+
+def training_task_kwargs(cfg: RunConfig) -> Dict[str, Any]:
+    """The task kwargs of the training environments: the run's, with --train_physics_timestep [s] when set."""
+    kwargs = dict(cfg.task_kwargs)
+    if cfg.train_physics_timestep:
+        kwargs["physics_timestep"] = float(cfg.train_physics_timestep)
+    return kwargs
 
 
 def build_run(cfg: RunConfig, ckpt, saved_json) -> Run:
     """The eval env, learner, replay buffer, log and `Run` of a (fresh or resumed) run."""
     from laelaps_dmc.learning import agent as agent_lib, learners, run_log, torchrl_env
     env_kwargs = env_arguments(cfg)
+    env_arguments(cfg, training=True)  # a bad --train_physics_timestep fails here, before anything is written
     try:
         eval_env = torchrl_env.make_env(cfg.task, cfg.seed + 10_000, **env_kwargs)
     except (TypeError, ValueError) as e:
@@ -72,7 +87,7 @@ def make_collector(run: Run):
     """The collector of the training envs, acting with the run's policy from its current step on."""
     from laelaps_dmc.learning import agent as agent_lib
     cfg, counters = run.cfg, run.counters
-    env_kwargs = env_arguments(cfg)
+    env_kwargs = env_arguments(cfg, training=True)
     # Seeds of the collector envs differ per resume so a resumed run does not replay the same episodes.
     seed = cfg.seed + 1000 * counters["resumes"]
     random_frames = max(0, cfg.learner.learning_starts - counters["step"])

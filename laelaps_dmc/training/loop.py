@@ -20,7 +20,7 @@ from laelaps_dmc.config import RunConfig
 from laelaps_dmc.learning import checkpoints
 from laelaps_dmc.training.build import build_run, make_collector
 from laelaps_dmc.training.logdir import BEST_POLICY_FILE, CHECKPOINT_FILE, resolve_logdir
-from laelaps_dmc.training.run import Run
+from laelaps_dmc.training.run import Run, write_transfer_gap
 
 
 def _check_device(device: str):
@@ -71,6 +71,13 @@ def train(cfg: RunConfig, resume: bool = False, explicit: Sequence[str] = ()) ->
     run.evaluate()
     result = run.stats["last_eval"]
     run.checkpoint()  # again, so the checkpoint's stats hold the final evaluation
+    if cfg.train_physics_timestep:
+        gap = write_transfer_gap(run)
+        rel = gap["cost_of_transport_relative_gap"]
+        print(f"transfer gap (the final actor at {cfg.train_physics_timestep * 1e3:g} ms vs the task's "
+              f"{gap['eval_physics_timestep'] * 1e3:g} ms): CoT {'undefined' if rel is None else f'{rel:+.1%}'}, "
+              f"goals {gap['at_train_physics_timestep']['success']} -> {gap['at_eval_physics_timestep']['success']};"
+              f" {os.path.join(cfg.logdir, 'transfer_gap.json')}", flush=True)
     run.log.close()
     run.eval_env.close()
     cot = result.get("cost_of_transport")

@@ -120,6 +120,45 @@ class Run:
                      episodes=self.counters["episodes"], **values)
 
 
+TRANSFER_GAP_FILE = "transfer_gap.json"
+#: Evaluation means compared between the training step and the task's own.
+TRANSFER_KEYS = ("return", "cost_of_transport", "success", "distance", "speed", "max_abs_yaw", "fallen")
+
+
+def write_transfer_gap(run: Run) -> Dict[str, Any]:
+    """The final actor on the run's seeded evaluation episodes at --train_physics_timestep, beside its final
+    evaluation at the task's own step (run.stats["last_eval"]): transfer_gap.json with both and their differences
+    (the relative CoT gap is (CoT_eval - CoT_train) / CoT_train; None where a CoT is undefined)."""
+    from laelaps_dmc.learning import torchrl_env
+    from laelaps_dmc.training.build import env_arguments
+    cfg = run.cfg
+    env = torchrl_env.make_env(cfg.task, cfg.seed + 10_000, **env_arguments(cfg, training=True))
+    try:
+        at_train = evaluate(env, run.learner.policy, cfg.eval_episodes)
+    finally:
+        env.close()
+    at_eval = run.stats["last_eval"]
+    pick = lambda r: {k: _finite(r.get(k)) for k in TRANSFER_KEYS}  # noqa: E731
+    a, b = pick(at_train), pick(at_eval)
+    cot_a, cot_b = a["cost_of_transport"], b["cost_of_transport"]
+    out = {"step": run.counters["step"], "episodes": cfg.eval_episodes,
+           "train_physics_timestep": float(cfg.train_physics_timestep),
+           "eval_physics_timestep": float(run.eval_env.base_env.composer_env.task.physics_timestep),
+           "at_train_physics_timestep": a, "at_eval_physics_timestep": b,
+           "cost_of_transport_relative_gap": None if cot_a is None or cot_b is None else (cot_b - cot_a) / cot_a,
+           "success_gap": None if a["success"] is None or b["success"] is None else b["success"] - a["success"]}
+    checkpoints.write_json(run.path(TRANSFER_GAP_FILE), out)
+    return out
+
+
+def _finite(value):
+    try:
+        value = float(value)
+    except (TypeError, ValueError):
+        return None
+    return value if value == value and abs(value) != float("inf") else None
+
+
 def evaluate(env, policy, episodes: int) -> Dict[str, float]:
     """Deterministic episodes (the TanhNormal's tanh(mean)); the means of their episode records."""
     from torchrl.envs.utils import ExplorationType, set_exploration_type
