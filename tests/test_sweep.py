@@ -183,8 +183,8 @@ def test_resume_trains_on_from_the_checkpoints(swept):
         (NAMES[0], "30", "30"), (NAMES[1], "40", "40")]
 
 
-def _fake_trial(logdir, name, cot, w_en):
-    """A trial directory with an evaluation.json of one episode."""
+def _fake_trial(logdir, name, cot, w_en, **extra):
+    """A trial directory with an evaluation.json of one episode (`extra`: more top-level keys)."""
     mean = lambda v: {"mean": v, "episodes": 0 if v is None else 1}
     summary = {k: mean(v) for k, v in {"cost_of_transport": cot, "success": 1.0, "speed": 0.25,
                                         "max_abs_yaw": 0.1, "distance": 4.0, "fallen": 0.0}.items()}
@@ -193,7 +193,7 @@ def _fake_trial(logdir, name, cot, w_en):
     with open(os.path.join(_trial(logdir, name), "evaluation.json"), "w") as f:
         json.dump({"trial": name, "task": "trot", "algo": "sac", "preset": "", "seed": 0, "w_en": w_en,
                    "total_steps": 10, "steps": 10, "train_seconds": 1.5,
-                   "evaluation": {"seeds": [100], "episodes": [{}], "summary": summary, "ci95": ci}}, f)
+                   "evaluation": {"seeds": [100], "episodes": [{}], "summary": summary, "ci95": ci}, **extra}, f)
 
 
 def test_results_csv_leaves_undefined_values_blank(tmp_path):
@@ -210,6 +210,21 @@ def test_results_csv_leaves_undefined_values_blank(tmp_path):
         ("", "", "0")
     assert (second["w_en"], second["cost_of_transport"], second["cost_of_transport_high"]) == ("0.001", "1.25", "1.25")
     assert "n/a" in sweep.results_table(rows)
+
+
+def test_a_trial_trained_at_a_coarser_step_reports_its_transfer_gap(tmp_path):
+    gap = {"train_physics_timestep": 0.0004, "eval_physics_timestep": 0.0002, "cost_of_transport_relative_gap": 0.031}
+    _fake_trial(str(tmp_path), "trot_energy_sac_seed0_wen0.001", cot=1.25, w_en=1e-3, train_physics_timestep=0.0004,
+                transfer_gap=gap)
+    _fake_trial(str(tmp_path), "trot_energy_sac_seed1_wen0.001", cot=1.20, w_en=1e-3, train_physics_timestep=0.0,
+                transfer_gap=None)
+    rows = sweep.write_results(str(tmp_path))
+    coarse, fine = _results(str(tmp_path))
+    assert (coarse["train_physics_timestep"], coarse["transfer_cot_gap"]) == ("0.0004", "0.031")
+    assert (fine["train_physics_timestep"], fine["transfer_cot_gap"]) == ("", "")
+    table = sweep.results_table(rows).splitlines()
+    assert "trained at 0.4 ms: CoT +3.1%" in table[1]
+    assert "trained at" not in table[2]
 
 
 def test_progress_reads_only_complete_rows(tmp_path):

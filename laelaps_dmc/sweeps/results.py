@@ -20,10 +20,13 @@ from laelaps_dmc.sweeps import state
 #: training wall-clock over all resumes without train's own evaluations [s]; the metric columns are means over the
 #: final evaluation's episodes (success / fallen: rates; policy: the actor file they score), the CoT with its 95 %
 #: bootstrap interval and the number of episodes it covers (an episode that did not move forward has no CoT).
+#: train_physics_timestep [s]: blank for a run trained at the task's own step; transfer_cot_gap: for a run trained
+#: coarser, the relative CoT change of its final actor from the training step to the task's (train's
+#: transfer_gap.json, on train's own evaluation episodes).
 RESULT_COLUMNS = ("trial", "task", "algo", "preset", "seed", "w_en", "total_steps", "steps", "train_seconds",
                   "policy", "eval_episodes", "eval_seeds", "cost_of_transport", "cost_of_transport_low",
                   "cost_of_transport_high", "cost_of_transport_episodes", "success", "speed", "max_abs_yaw",
-                  "distance", "fallen")
+                  "distance", "fallen", "train_physics_timestep", "transfer_cot_gap")
 
 
 def result_row(data: Dict[str, Any]) -> Dict[str, Any]:
@@ -41,6 +44,8 @@ def result_row(data: Dict[str, Any]) -> Dict[str, Any]:
                 "cost_of_transport_episodes": summary["cost_of_transport"]["episodes"]})
     for key in ("success", "speed", "max_abs_yaw", "distance", "fallen"):
         row[key] = summary[key]["mean"]
+    row["train_physics_timestep"] = data.get("train_physics_timestep") or None
+    row["transfer_cot_gap"] = (data.get("transfer_gap") or {}).get("cost_of_transport_relative_gap")
     return row
 
 
@@ -89,6 +94,9 @@ def results_table(rows: Sequence[Dict[str, Any]]) -> str:
     width = max([len("trial")] + [len(r["trial"]) for r in rows])
     lines = [f"{'trial':<{width}}  {'steps':>6}  {'train s':>8}  {'CoT [95 % CI] (episodes)':<30}  success  speed"]
     for r in rows:
+        gap = r.get("transfer_cot_gap")
         lines.append(f"{r['trial']:<{width}}  {r['steps']:>6}  {r['train_seconds']:>8.0f}  {interval(r):<30}  "
-                     f"{100 * r['success']:>6.0f}%  {r['speed']:.3f}")
+                     f"{100 * r['success']:>6.0f}%  {r['speed']:.3f}"
+                     + ("" if gap is None else f"  (trained at {1e3 * r['train_physics_timestep']:g} ms: CoT "
+                                               f"{gap:+.1%} at the task's step)"))
     return "\n".join(lines)

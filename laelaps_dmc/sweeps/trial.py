@@ -104,10 +104,21 @@ def trial_process(spec: Dict[str, Any]) -> int:
         "w_en": spec["w_en"], "total_steps": spec["total_steps"], "steps": int(result["step"]),
         "train_seconds": float(result.get("train_seconds", 0.0)), "updates": int(result["updates"]),
         "evaluation_seconds": time.time() - t0, "policy": policy_file, "final_policy": final_policy,
-        "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), "evaluation": report})
+        "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), "evaluation": report,
+        "train_physics_timestep": float(cfg.train_physics_timestep), "transfer_gap": _transfer_gap(cfg.logdir)})
     print(f"{spec['name']}: final evaluation over {spec['eval_episodes']} episodes written to "
           f"{state.EVALUATION_FILE}", flush=True)
     return 0
+
+
+def _transfer_gap(logdir: str):
+    """train's transfer_gap.json of a run trained at a coarser physics step; None for a run at the task's step."""
+    from laelaps_dmc.training.run import TRANSFER_GAP_FILE
+    path = os.path.join(logdir, TRANSFER_GAP_FILE)
+    if not os.path.isfile(path):
+        return None
+    with open(path) as f:
+        return json.load(f)
 
 
 def child_main() -> None:
