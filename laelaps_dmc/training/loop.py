@@ -18,7 +18,7 @@ import torch
 from laelaps_dmc import cli
 from laelaps_dmc.config import RunConfig
 from laelaps_dmc.learning import checkpoints
-from laelaps_dmc.training.build import build_run, make_collector
+from laelaps_dmc.training.build import build_run, env_arguments, make_collector
 from laelaps_dmc.training.logdir import BEST_POLICY_FILE, CHECKPOINT_FILE, resolve_logdir
 from laelaps_dmc.training.run import Run, write_transfer_gap
 
@@ -72,7 +72,7 @@ def train(cfg: RunConfig, resume: bool = False, explicit: Sequence[str] = ()) ->
     result = run.stats["last_eval"]
     run.checkpoint()  # again, so the checkpoint's stats hold the final evaluation
     if cfg.train_physics_timestep:
-        gap = write_transfer_gap(run)
+        gap = write_transfer_gap(run, env_arguments(cfg, training=True))
         rel = gap["cost_of_transport_relative_gap"]
         print(f"transfer gap (the final actor at {cfg.train_physics_timestep * 1e3:g} ms vs the task's "
               f"{gap['eval_physics_timestep'] * 1e3:g} ms): CoT {'undefined' if rel is None else f'{rel:+.1%}'}, "

@@ -125,14 +125,16 @@ TRANSFER_GAP_FILE = "transfer_gap.json"
 TRANSFER_KEYS = ("return", "cost_of_transport", "success", "distance", "speed", "max_abs_yaw", "fallen")
 
 
-def write_transfer_gap(run: Run) -> Dict[str, Any]:
+def write_transfer_gap(run: Run, train_env_kwargs: Dict[str, Any]) -> Dict[str, Any]:
     """The final actor on the run's seeded evaluation episodes at --train_physics_timestep, beside its final
     evaluation at the task's own step (run.stats["last_eval"]): transfer_gap.json with both and their differences
-    (the relative CoT gap is (CoT_eval - CoT_train) / CoT_train; None where a CoT is undefined)."""
+    (the relative CoT gap is (CoT_eval - CoT_train) / CoT_train; None where a CoT is undefined).
+
+    train_env_kwargs: `make_env` arguments of the training environments (`build.env_arguments(cfg, training=True)`).
+    """
     from laelaps_dmc.learning import torchrl_env
-    from laelaps_dmc.training.build import env_arguments
     cfg = run.cfg
-    env = torchrl_env.make_env(cfg.task, cfg.seed + 10_000, **env_arguments(cfg, training=True))
+    env = torchrl_env.make_env(cfg.task, cfg.seed + 10_000, **train_env_kwargs)
     try:
         at_train = evaluate(env, run.learner.policy, cfg.eval_episodes)
     finally:
