@@ -384,6 +384,11 @@ def define_flags(fv: flags.FlagValues = flags.FLAGS) -> None:
     flags.DEFINE_integer("bootstrap_resamples", statistics.DEFAULT_RESAMPLES, "bootstrap resamples per interval",
                          flag_values=fv)
     flags.DEFINE_integer("bootstrap_seed", 0, "seed of the bootstrap resampling", flag_values=fv)
+    flags.DEFINE_enum("suite", None, ["robustness"], "run a benchmark of conditions instead of --task "
+                      "(laelaps_dmc/robustness.py: 10 episodes per condition unless --episodes is given)",
+                      flag_values=fv)
+    flags.DEFINE_list("conditions", [], "with --suite robustness: the conditions to run (default: all)",
+                      flag_values=fv)
 
 
 def check_flags(f) -> tuple:
@@ -425,6 +430,9 @@ def command_line(f) -> str:
 def run(f) -> int:
     """The tool on parsed flag values `f`."""
     specs, labels, task_kwargs, env = check_flags(f)
+    if f.suite == "robustness":
+        from laelaps_dmc import robustness
+        return robustness.run_command(evaluate, f, specs, labels, command_line(f))
     results = [evaluate(f.task, s, f.episodes, f.seed, task_kwargs, f.num_workers, f.bootstrap_resamples,
                         f.bootstrap_seed, label=l, replicates=f.replicates,
                         perturbation=f.perturbation if f.replicates > 1 else 0.0, progress=f.progress)

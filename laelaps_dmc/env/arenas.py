@@ -160,6 +160,11 @@ class Treadmill(TrottingArena):
     once it has run that far back: the belt's top is a uniform plane, so the shift is invisible to the contacts, and
     at any accepted speed (<= `MAX_BELT_SPEED`, 4 mm per tick) the belt never runs out from under the robot.
 
+    With `belt_speed_change` > 0 the belt's speed changes within the episode: every `belt_speed_interval` seconds a
+    new speed is drawn uniformly from [belt_speed - belt_speed_change, belt_speed + belt_speed_change] (at least 0)
+    from the episode's random state and held (a step change, as a treadmill's operator turning the dial), so a gait
+    must speed up and slow down to stay on the deck.
+
     Dimensions (ASSUMED, docs/sources.md, "Arenas"): deck 3.0 m long and 1.0 m wide, belt surface 0.10 m above the
     floor.
     """
@@ -167,9 +172,15 @@ class Treadmill(TrottingArena):
     _BELT_ARMATURE = 1e6
 
     def _build(self, name: str = "treadmill", belt_speed: float = 0.25, deck_length: float = 3.0,
-               deck_width: float = 1.0, deck_height: float = 0.10):
+               deck_width: float = 1.0, deck_height: float = 0.10, belt_speed_change: float = 0.0,
+               belt_speed_interval: float = 5.0):
         super()._build(name=name)
         self._belt_speed = _check_number("Treadmill", "belt_speed", belt_speed, 0.0, MAX_BELT_SPEED)
+        self._speed_change = _check_number("Treadmill", "belt_speed_change", belt_speed_change, 0.0,
+                                           MAX_BELT_SPEED - self._belt_speed)
+        self._speed_interval = _check_number("Treadmill", "belt_speed_interval", belt_speed_interval, 0.0, 1e3,
+                                             low_open=True)
+        self._speed = self._belt_speed
         self._deck_length = _check_number("Treadmill", "deck_length", deck_length, 0.0, 20.0, low_open=True)
         self._deck_width = _check_number("Treadmill", "deck_width", deck_width, 0.0, 5.0, low_open=True)
         self._deck_height = _check_number("Treadmill", "deck_height", deck_height, 0.0, 1.0, low_open=True)
@@ -202,8 +213,13 @@ class Treadmill(TrottingArena):
 
     @property
     def belt_speed(self) -> float:
-        """Belt surface speed [m/s]; the surface moves toward -x."""
+        """Belt surface speed [m/s] at the episode start (the mean with `belt_speed_change`); it moves toward -x."""
         return self._belt_speed
+
+    @property
+    def current_belt_speed(self) -> float:
+        """The belt's speed now [m/s]: `belt_speed`, or this interval's draw with `belt_speed_change`."""
+        return self._speed
 
     @property
     def deck_size(self):
@@ -226,11 +242,17 @@ class Treadmill(TrottingArena):
     def initialize_episode(self, physics, random_state):
         belt = physics.bind(self._belt_joint)
         belt.qpos = 0.0
-        belt.qvel = -self._belt_speed
+        self._speed = self._belt_speed
+        self._next_change = self._speed_interval
+        belt.qvel = -self._speed
         self._wraps = 0
 
     def before_step(self, physics, random_state):
-        physics.bind(self._belt_joint).qvel = -self._belt_speed
+        if self._speed_change and physics.data.time >= self._next_change - 1e-9:
+            b, c = self._belt_speed, self._speed_change
+            self._speed = float(random_state.uniform(max(0.0, b - c), b + c))
+            self._next_change += self._speed_interval
+        physics.bind(self._belt_joint).qvel = -self._speed
 
     def control_tick(self, physics):
         belt = physics.bind(self._belt_joint)

@@ -9,7 +9,7 @@ import dataclasses
 import math
 from typing import Any, Dict, List, Mapping, Optional, Tuple
 
-from laelaps_dmc.env import rewards, scene
+from laelaps_dmc.env import pushes, rewards, scene
 from laelaps_dmc.control.controller import DEFAULT_KP, DEFAULT_KV
 from laelaps_dmc.control.planner import TrotPlanner
 from laelaps_dmc.env import randomization as randomization_lib
@@ -77,6 +77,12 @@ class TaskConfig:
     init_perturbation_seed: int = 0
     """Seed of the perturbation's own random stream, apart from the episode's seed, so that replicates of one seed
     keep its initial yaw and goal and differ only by the perturbation."""
+    push: float = 0.0
+    """Impulse of each lateral push on the trunk [N s] (0: none; `laelaps_dmc.env.pushes`)."""
+    push_interval: Tuple[float, float] = (2.0, 4.0)
+    """Range of the gap before each push [s], drawn uniformly per push."""
+    push_duration: float = 0.1
+    """How long each push's constant force acts [s] (force = push / push_duration)."""
     fall_height: float = 0.30
     """The episode fails when the trunk is lower than this above the local ground [m]."""
     fall_angle: float = 0.6
@@ -110,6 +116,10 @@ class TaskConfig:
                              "integer >= 0")
         if isinstance(self.history, bool) or int(self.history) != self.history or self.history < 1:
             raise ValueError(f"TaskConfig.history={self.history!r} must be a positive integer number of frames")
+        push, interval, duration = pushes.check(self.push, self.push_interval, self.push_duration)
+        object.__setattr__(self, "push", push)
+        object.__setattr__(self, "push_interval", interval)
+        object.__setattr__(self, "push_duration", duration)
         object.__setattr__(self, "kp", _pair("kp", self.kp))
         object.__setattr__(self, "kv", _pair("kv", self.kv))
         object.__setattr__(self, "history", int(self.history))
@@ -164,6 +174,7 @@ class TaskConfig:
         out.update(dataclasses.asdict(self.gait))
         out.update(self.randomization.to_kwargs())
         out["kp"], out["kv"] = list(self.kp), list(self.kv)
+        out["push_interval"] = list(self.push_interval)
         return out
 
 

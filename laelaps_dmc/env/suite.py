@@ -47,7 +47,8 @@ _TASKS = {
     "slope_trot_energy": _Entry("energy_total", Slope, SlopeTrot),
     "rough_trot_energy": _Entry("energy_total", RoughFloor, Trot),
 }
-_ARENA_KWARGS = {Floor: (), Treadmill: ("belt_speed", "deck_length", "deck_width", "deck_height"),
+_ARENA_KWARGS = {Floor: (), Treadmill: ("belt_speed", "deck_length", "deck_width", "deck_height", "belt_speed_change",
+                                        "belt_speed_interval"),
                  Slope: ("slope",), RoughFloor: ("amplitude", "correlation_length")}
 _ROBOT_KWARGS = ("drivetrain", "ankle_preload", "total_mass")
 _BENCHMARKING = ("trot", "trot_energy", "trot_mech_energy", "trot_joint_accel")

@@ -24,7 +24,7 @@ from dm_env import specs
 
 from laelaps_dmc.control import energy as energy_lib
 from laelaps_dmc.env import metrics as metrics_lib
-from laelaps_dmc.env import rewards, scene
+from laelaps_dmc.env import pushes, rewards, scene
 from laelaps_dmc.env.arenas import Floor, TrottingArena
 from laelaps_dmc.env.config import TaskConfig
 from laelaps_dmc.control.controller import (ACTION_LOWER, ACTION_NAMES, ACTION_UPPER, GAIN_ACTION_LOWER, GAIN_ACTION_NAMES,
@@ -201,6 +201,8 @@ class Trot(composer.Task):
         self._nominal_mass = np.array(physics.bind(self._bodies).mass, copy=True)
         self._nominal_inertia = np.array(physics.bind(self._bodies).inertia, copy=True)
         self._nominal_friction = np.array(physics.bind(self._arena.ground_geoms).friction, copy=True)
+        self._trunk_id = int(physics.bind(self._robot.trunk).element_id)
+        self._xfrc = physics.data.xfrc_applied
 
     def _randomize(self, physics, random_state):
         """This episode's draw of masses, ground friction, K_T, R and PV gains (`laelaps_dmc.env.randomization`)."""
@@ -248,6 +250,11 @@ class Trot(composer.Task):
             pitched = np.empty(4)
             mujoco.mju_mulQuat(pitched, pitch, np.asarray(quaternion, float))  # yaw first, then the pitch
             quaternion = pitched
+        # Last of the episode's draws, so a seed's start, goal and randomisation do not depend on the pushes.
+        self._pushes = pushes.PushSchedule.draw(random_state, self._config.push, self._config.push_interval,
+                                                self._config.push_duration, self._config.time_limit) \
+            if self._config.push else None
+        self._xfrc[self._trunk_id] = 0.0
         self._robot.set_pose(physics, position=position, quaternion=quaternion)
         self._robot.set_velocity(physics, velocity=np.zeros(3), angular_velocity=np.zeros(3))
         physics.bind(self._home_joints).qvel = 0.0
@@ -296,6 +303,8 @@ class Trot(composer.Task):
         """One 500 Hz tick: the arena's tick hook, then the PV torque, held for the tick and sampled by the meter."""
         self._arena.control_tick(physics)
         k = self._tick
+        if self._pushes is not None:  # held for the tick, like the torques
+            self._xfrc[self._trunk_id, 1] = self._pushes.force_at((self._tick_count + k) * self._config.pv_timestep)
         qd = self._qvel[self._dof_adr]
         tau = self._controller.torque(self._targets, k, self._qpos[self._qpos_adr], qd)
         self._ctrl[self._act_idx] = tau
