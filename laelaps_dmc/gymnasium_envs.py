@@ -9,7 +9,7 @@
 
 One id per task of `suite.TASKS_BY_DOMAIN["laelaps"]` (`ENV_IDS`): laelaps_dmc/Trot-v0, TrotEnergy-v0,
 TrotMechEnergy-v0, TrotJointAccel-v0, TreadmillTrotEnergy-v0, TrotEnergyGains-v0 (16-number action),
-SlopeTrotEnergy-v0, RoughTrotEnergy-v0. Keyword arguments of `gymnasium.make` go to
+SlopeTrotEnergy-v0, RoughTrotEnergy-v0, TerrainTrotEnergy-v0. Keyword arguments of `gymnasium.make` go to
 `make_env`: `task_kwargs`, `environment_kwargs` (as `suite.load`), `render_mode` ("rgb_array", "depth_array",
 "multi_camera"; offscreen, one frame per agent step) and `render_kwargs` (`physics.render` arguments; default: the
 side tracking camera, 320x240).

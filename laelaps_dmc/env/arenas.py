@@ -362,6 +362,7 @@ class RoughFloor(TrottingArena):
             pos=[self._centre_x, 0, -self._amplitude], friction=GROUND_FRICTION, contype=0, conaffinity=1)
         self._add_top_camera(centre_x=self._centre_x, half_extent=self._half[0] + 0.5)
         self._heights = np.zeros((self._nrow, self._ncol))
+        self._half_range = self._amplitude  # the heightfield spans [-half_range, half_range] around z = 0
 
     @property
     def amplitude(self) -> float:
@@ -380,17 +381,21 @@ class RoughFloor(TrottingArena):
 
     def draw_heights(self, random_state) -> None:
         """Draws this episode's heights from `random_state` (the same state gives the same terrain)."""
+        self._heights = self._bumps(random_state, self._amplitude)
+
+    def _bumps(self, random_state, amplitude: float) -> np.ndarray:
+        """Smooth random bumps of largest |height| `amplitude` [m], faded to 0 around the spawn point."""
         noise = random_state.standard_normal((self._nrow, self._ncol))
         fy = np.fft.fftfreq(self._nrow, d=self._resolution)[:, None]
         fx = np.fft.rfftfreq(self._ncol, d=self._resolution)[None, :]
         kernel = np.exp(-0.5 * (2 * np.pi * self._correlation_length) ** 2 * (fx ** 2 + fy ** 2))
         field = np.fft.irfft2(np.fft.rfft2(noise) * kernel, s=noise.shape)
         field -= field.mean()
-        field *= self._amplitude / np.max(np.abs(field))
+        field *= amplitude / np.max(np.abs(field))
         x, y = self._grid()
         r = np.hypot(x[None, :], y[:, None])
         ramp = np.clip((r - self._flat_radius) / self._correlation_length, 0.0, 1.0)
-        self._heights = field * ramp * ramp * (3 - 2 * ramp)  # smoothstep: no kink at the patch's edge
+        return field * ramp * ramp * (3 - 2 * ramp)  # smoothstep: no kink at the patch's edge
 
     def _grid(self):
         x = self._centre_x - self._half[0] + self._resolution * np.arange(self._ncol)
@@ -402,7 +407,7 @@ class RoughFloor(TrottingArena):
         self.draw_heights(random_state)
         hfield = physics.bind(self._hfield)
         start = int(physics.model.hfield_adr[hfield.element_id])
-        data = (self._heights + self._amplitude) / (2 * self._amplitude)
+        data = (self._heights + self._half_range) / (2 * self._half_range)
         physics.model.hfield_data[start:start + data.size] = data.ravel()
         # A renderer keeps its own copy of the heightfield. `_contexts` (not `contexts`, which would create a GL
         # context at every reset of an unrendered environment) says whether one exists.

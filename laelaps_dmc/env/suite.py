@@ -16,7 +16,10 @@ observations:
   * slope_trot_energy     - on an incline of `slope` degrees (default 6, positive uphill), progress and CoT along it
                             (`arenas.Slope`, `tasks.SlopeTrot`);
   * rough_trot_energy     - on a heightfield of bumps up to `amplitude` metres (default 0.03), redrawn every episode
-                            from the episode's random state (`arenas.RoughFloor`).
+                            from the episode's random state (`arenas.RoughFloor`);
+  * terrain_trot_energy   - a slope, bumps or pushes drawn per episode at a curriculum level that rises with the
+                            goals reached, with domain randomisation (`terrain.Terrain`, `terrain.TerrainTrot`;
+                            task arguments `terrain_start_level`, `terrain_step`, `terrain_max_slope`, ...).
 As in dm_control.suite, `ALL_TASKS` is every task, `BENCHMARKING + EXTRA_TASKS` (each task in exactly one of them).
 """
 
@@ -31,6 +34,7 @@ from laelaps_dmc.env.config import TaskConfig
 from laelaps_dmc.env.environment import LaelapsEnvironment
 from laelaps_dmc.env.robot import Laelaps
 from laelaps_dmc.env.tasks import GainTrot, SlopeTrot, Trot
+from laelaps_dmc.env.terrain import Terrain, TerrainCurriculum, TerrainTrot
 
 DOMAIN = "laelaps"
 
@@ -46,10 +50,14 @@ _TASKS = {
     "trot_energy_gains": _Entry("energy_total", Floor, GainTrot),
     "slope_trot_energy": _Entry("energy_total", Slope, SlopeTrot),
     "rough_trot_energy": _Entry("energy_total", RoughFloor, Trot),
+    "terrain_trot_energy": _Entry("energy_total", Terrain, TerrainTrot),
 }
+#: Task arguments of the terrain curriculum -> `TerrainCurriculum` fields.
+_CURRICULUM_KWARGS = {"terrain_start_level": "start_level", "terrain_step": "step", "terrain_max_slope": "max_slope",
+                      "terrain_max_amplitude": "max_amplitude", "terrain_max_push": "max_push"}
 _ARENA_KWARGS = {Floor: (), Treadmill: ("belt_speed", "deck_length", "deck_width", "deck_height", "belt_speed_change",
                                         "belt_speed_interval"),
-                 Slope: ("slope",), RoughFloor: ("amplitude", "correlation_length")}
+                 Slope: ("slope",), RoughFloor: ("amplitude", "correlation_length"), Terrain: ("correlation_length",)}
 _ROBOT_KWARGS = ("drivetrain", "ankle_preload", "total_mass")
 _BENCHMARKING = ("trot", "trot_energy", "trot_mech_energy", "trot_joint_accel")
 
@@ -93,7 +101,15 @@ def build_task(task_name: str, **task_kwargs) -> Trot:
     if wrong_arena:
         raise ValueError(f"{wrong_arena} do not apply to {task_name!r} (its arena is {arena_cls.__name__})")
     robot_kwargs = {k: task_kwargs.pop(k) for k in _ROBOT_KWARGS if k in task_kwargs}
+    curriculum_kwargs = {f: task_kwargs.pop(k) for k, f in _CURRICULUM_KWARGS.items() if k in task_kwargs}
+    if curriculum_kwargs and entry.task is not TerrainTrot:
+        raise ValueError(f"{sorted(k for k in _CURRICULUM_KWARGS if _CURRICULUM_KWARGS[k] in curriculum_kwargs)} "
+                         f"apply only to 'terrain_trot_energy', not {task_name!r}")
     config = task_config(task_name, **task_kwargs)
+    if entry.task is TerrainTrot:
+        curriculum = TerrainCurriculum(**curriculum_kwargs)
+        arena = Terrain(max_slope=curriculum.max_slope, max_amplitude=curriculum.max_amplitude, **arena_kwargs)
+        return TerrainTrot(config=config, arena=arena, robot=Laelaps(**robot_kwargs), curriculum=curriculum)
     return entry.task(config=config, arena=arena_cls(**arena_kwargs), robot=Laelaps(**robot_kwargs))
 
 

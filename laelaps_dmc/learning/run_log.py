@@ -53,6 +53,17 @@ def episode_records(batch) -> List[dict]:
     return rows
 
 
+def last_episode_value(batch, metric: str):
+    """The task metric `metric` at the end of the last episode that ends in a flat batch (None: no such episode or
+    the task has no such metric)."""
+    if ("next", "metrics", metric) not in batch.keys(True):
+        return None
+    done = torch.nonzero(batch["next", "done"].reshape(-1)).flatten()
+    if not len(done):
+        return None
+    return _scalar(batch["next", "metrics", metric].reshape(-1)[int(done[-1])])
+
+
 def mean_record(rows: List[dict]) -> Dict[str, float]:
     """Per key, the mean over the rows where the value is defined (an undefined CoT is left out)."""
     out = {}

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import os
 import time
-from typing import Any, Dict
+from typing import Any, Dict, Optional
 
 from laelaps_dmc import cli, suite
 from laelaps_dmc.config import RunConfig
@@ -15,13 +15,13 @@ from laelaps_dmc.training.logdir import CHECKPOINT_FILE, CONFIG_FILE, REPLAY_DIR
 from laelaps_dmc.training.run import Run
 
 
-def env_arguments(cfg: RunConfig, training: bool = False) -> Dict[str, Any]:
+def env_arguments(cfg: RunConfig, training: bool = False, terrain_level: Optional[float] = None) -> Dict[str, Any]:
     """`torchrl_env.make_env` keyword arguments of the run: task and environment kwargs, the action prior [m].
 
     training: those of the training environments, at --train_physics_timestep when it is set (the evaluation
     environment always runs at the task's own step)."""
     from laelaps_dmc.learning import action_prior
-    task_kwargs = training_task_kwargs(cfg) if training else dict(cfg.task_kwargs)
+    task_kwargs = training_task_kwargs(cfg, terrain_level) if training else evaluation_task_kwargs(cfg)
     try:
         task = suite.build_task(cfg.task, **task_kwargs)
     except (TypeError, ValueError) as e:
@@ -37,11 +37,29 @@ def env_arguments(cfg: RunConfig, training: bool = False) -> Dict[str, Any]:
             "action_prior": None if prior is None else prior.tolist()}
 
 
-def training_task_kwargs(cfg: RunConfig) -> Dict[str, Any]:
-    """The task kwargs of the training environments: the run's, with --train_physics_timestep [s] when set."""
+def training_task_kwargs(cfg: RunConfig, terrain_level: Optional[float] = None) -> Dict[str, Any]:
+    """The task kwargs of the training environments: the run's, with --train_physics_timestep [s] when set, and on
+    the terrain curriculum the level a resumed run had reached (`terrain_level`)."""
     kwargs = dict(cfg.task_kwargs)
     if cfg.train_physics_timestep:
         kwargs["physics_timestep"] = float(cfg.train_physics_timestep)
+    if terrain_level is not None and cfg.task == TERRAIN_TASK:
+        kwargs["terrain_start_level"] = float(terrain_level)
+    return kwargs
+
+
+#: The curriculum task, and what its evaluations hold fixed: every condition at the hardest level (step 0: the
+#: evaluation episodes do not move the level, so evaluations compare).
+TERRAIN_TASK = "terrain_trot_energy"
+TERRAIN_EVALUATION = {"terrain_start_level": 1.0, "terrain_step": 0.0}
+
+
+def evaluation_task_kwargs(cfg: RunConfig) -> Dict[str, Any]:
+    """The task kwargs of the evaluation environment: the run's (at the task's own physics step); on the terrain
+    curriculum at `TERRAIN_EVALUATION`, whatever level and step the training environments use."""
+    kwargs = dict(cfg.task_kwargs)
+    if cfg.task == TERRAIN_TASK:
+        kwargs.update(TERRAIN_EVALUATION)
     return kwargs
 
 
@@ -87,7 +105,7 @@ def make_collector(run: Run):
     """The collector of the training envs, acting with the run's policy from its current step on."""
     from laelaps_dmc.learning import agent as agent_lib
     cfg, counters = run.cfg, run.counters
-    env_kwargs = env_arguments(cfg, training=True)
+    env_kwargs = env_arguments(cfg, training=True, terrain_level=run.stats.get("terrain_level"))
     # Seeds of the collector envs differ per resume so a resumed run does not replay the same episodes.
     seed = cfg.seed + 1000 * counters["resumes"]
     random_frames = max(0, cfg.learner.learning_starts - counters["step"])

@@ -77,6 +77,9 @@ class Run:
         self.counters["step"] += n
         self.counters["batches"] += 1
         self.rb.extend(batch.select(*agent_lib.REPLAY_KEYS))
+        level = run_log.last_episode_value(batch, "terrain_level")
+        if level is not None:  # the terrain curriculum's level, where a resumed run's collectors start
+            self.stats["terrain_level"] = level
         for row in run_log.episode_records(batch):
             self.counters["episodes"] += 1
             self.stats["last_episode"] = row

@@ -1,0 +1,120 @@
+"""The terrain curriculum (`terrain_trot_energy`): the incline and bumps of its heightfield, the conditions a level
+draws, the level's moves, their reproducibility from a seed, and a training run that resumes at its level."""
+
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import torch
+
+from laelaps_dmc import config as config_lib, suite
+from laelaps_dmc.env.terrain import KINDS, TerrainCurriculum
+
+
+def _load(**kwargs):
+    return suite.load("laelaps", "terrain_trot_energy", task_kwargs={"random": 5, **kwargs})
+
+
+def _run_episode(env):
+    ts = env.reset()
+    while not ts.last():
+        ts = env.step(env.task.nominal_action)
+    return dict(env.task.metrics)
+
+
+def test_level_zero_is_level_ground_without_pushes_or_randomisation():
+    env = _load(terrain_start_level=0.0, terrain_step=0.0)
+    for _ in range(3):
+        env.reset()
+        c = env.task.condition
+        assert (c.slope, c.amplitude, c.push, c.randomization.enabled) == (0.0, 0.0, 0.0, False)
+        assert np.all(env.task.arena.heights == 0.0)
+        assert env.task.arena.inclination == 0.0
+
+
+def test_an_incline_episode_is_a_plane_through_the_spawn_point_and_the_robot_starts_on_it():
+    env = _load(terrain_start_level=1.0, terrain_step=0.0)
+    for _ in range(20):
+        env.reset()
+        if env.task.condition.kind == "slope" and abs(env.task.condition.slope) > 2.0:
+            break
+    theta = np.deg2rad(env.task.condition.slope)
+    arena = env.task.arena
+    assert abs(env.task.condition.slope) <= 8.0
+    for x in (-0.5, 1.0, 3.0, 6.0):
+        assert arena.ground_height(x, 0.3) == pytest.approx(x * np.tan(theta), abs=1e-9)
+    # The robot starts standing on the incline: toes in contact, and still up after the first agent step.
+    env.physics.forward()
+    assert env.physics.data.ncon > 0
+    env.step(env.task.nominal_action)
+    assert not env.task.metrics["fallen"]
+
+
+def test_a_level_draws_each_kind_within_its_share_of_the_hardest_condition():
+    curriculum = TerrainCurriculum()
+    rng = np.random.RandomState(0)
+    draws = [curriculum.condition(0.5, rng) for _ in range(300)]
+    assert {d.kind for d in draws} == set(KINDS)
+    assert max(abs(d.slope) for d in draws) <= 4.0 and max(abs(d.slope) for d in draws) > 3.5
+    assert max(d.amplitude for d in draws) <= 0.03 and max(d.push for d in draws) <= 5.0
+    # One kind per episode; randomisation on every episode at half the documented fractions.
+    for d in draws:
+        assert sum(v != 0.0 for v in (d.slope, d.amplitude, d.push)) <= 1
+        assert d.randomization.friction == pytest.approx(0.15) and d.randomization.gains == pytest.approx(0.1)
+
+
+def test_the_level_moves_up_with_a_goal_and_down_without_one():
+    c = TerrainCurriculum(step=0.1)
+    assert c.next_level(0.5, True) == pytest.approx(0.6) and c.next_level(0.5, False) == pytest.approx(0.4)
+    assert c.next_level(1.0, True) == 1.0 and c.next_level(0.0, False) == 0.0
+    env = _load(terrain_start_level=0.0, terrain_step=0.1, time_limit=30.0)
+    first = _run_episode(env)  # level ground: the nominal gait reaches the goal
+    assert first["terrain_level"] == 0.0 and first["success"] == 1.0
+    assert _run_episode(env)["terrain_level"] == pytest.approx(0.1)
+    short = _load(terrain_start_level=0.5, terrain_step=0.1, time_limit=2.0)  # no goal within 2 s
+    assert _run_episode(short)["terrain_level"] == 0.5 and _run_episode(short)["terrain_level"] == pytest.approx(0.4)
+
+
+def test_a_seed_and_a_start_level_repeat_the_conditions():
+    def conditions(seed):
+        env = suite.load("laelaps", "terrain_trot_energy",
+                         task_kwargs={"random": seed, "terrain_start_level": 0.8, "terrain_step": 0.0})
+        out = []
+        for _ in range(4):
+            env.reset()
+            out.append((env.task.condition, env.task.arena.heights.sum(), env.task.randomization_draw.friction))
+        return out
+    a, b, c = conditions(11), conditions(11), conditions(12)
+    assert [x[0] for x in a] == [x[0] for x in b] and [x[1:] for x in a] == [x[1:] for x in b]
+    assert [x[0] for x in a] != [x[0] for x in c]
+
+
+def test_curriculum_arguments_are_checked_and_belong_to_the_terrain_task():
+    with pytest.raises(ValueError, match="start_level=1.5"):
+        _load(terrain_start_level=1.5)
+    with pytest.raises(ValueError, match="terrain_step.*terrain_trot_energy"):
+        suite.load("laelaps", "trot_energy", task_kwargs={"terrain_step": 0.1})
+
+
+def test_a_training_run_resumes_at_the_level_it_reached(tmp_path):
+    from laelaps_dmc.training import build
+    logdir = str(tmp_path / "run")
+    env = dict(os.environ, MUJOCO_GL="egl", PYTHONWARNINGS="ignore::DeprecationWarning")
+    cmd = [sys.executable, "-m", "laelaps_dmc.train", "--task", "terrain_trot_energy", "--logdir", logdir,
+           "--task_kwargs", json.dumps({"time_limit": 3.0, "terrain_start_level": 0.5, "terrain_step": 0.1}),
+           "--learning_starts", "50", "--buffer_size", "1000", "--eval_episodes", "1", "--eval_every", "0",
+           "--checkpoint_every", "1000", "--progress=false", "--total_steps", "40"]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300, env=env)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    ckpt = torch.load(os.path.join(logdir, "checkpoint.pt"), weights_only=True)
+    level = ckpt["stats"]["terrain_level"]
+    # 3 s episodes cannot reach the 4 m goal: every episode moved the level down from 0.5.
+    assert 0.0 <= level < 0.5
+    cfg = config_lib.RunConfig.from_dict(json.load(open(os.path.join(logdir, "config.json"))))
+    resumed = build.env_arguments(cfg, training=True, terrain_level=level)["task_kwargs"]
+    assert resumed["terrain_start_level"] == level and resumed["terrain_step"] == 0.1
+    # The evaluation environment holds the hardest level fixed.
+    assert build.env_arguments(cfg)["task_kwargs"]["terrain_step"] == 0.0
