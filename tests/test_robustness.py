@@ -123,3 +123,27 @@ def test_an_unknown_condition_is_a_one_line_error():
                            "flat,moon"], capture_output=True, text=True, timeout=120, env=env)
     assert proc.returncode == 2 and "moon" in proc.stderr and "push_10Ns" in proc.stderr
     assert "Traceback" not in proc.stderr
+
+
+def test_imu_noise_stays_within_its_scales_leaves_the_physics_alone_and_repeats_from_the_seed():
+    from laelaps_dmc.env.config import IMU_NOISE
+
+    def observe(**kwargs):
+        env = suite.load("laelaps", "trot_energy", task_kwargs={"random": 2, **kwargs})
+        steps = [env.reset()]
+        for _ in range(3):
+            steps.append(env.step(env.task.nominal_action))
+        return [ts.observation for ts in steps], env.physics.data.qpos.copy()
+
+    clean, qpos = observe()
+    noisy, noisy_qpos = observe(imu_noise=1.0)
+    again, _ = observe(imu_noise=1.0)
+    np.testing.assert_array_equal(qpos, noisy_qpos)  # the noise is in what the robot senses, not in what it does
+    for name, half in IMU_NOISE.items():
+        key = f"laelaps/{name}"
+        diff = np.concatenate([np.ravel(n[key] - c[key]) for n, c in zip(noisy, clean)])
+        assert np.max(np.abs(diff)) <= half and np.std(diff) > 0.3 * half  # uniform on [-h, h]: std h / sqrt(3)
+        np.testing.assert_array_equal(np.concatenate([np.ravel(o[key]) for o in noisy]),
+                                      np.concatenate([np.ravel(o[key]) for o in again]))
+    with pytest.raises(ValueError, match="imu_noise=-1"):
+        suite.load("laelaps", "trot_energy", task_kwargs={"imu_noise": -1})

@@ -38,6 +38,13 @@ def _pair(name: str, value) -> Tuple[float, float]:
 _NESTED = ("weights", "gait", "randomization")
 
 
+#: Half-widths of the uniform IMU noise at imu_noise = 1, per observable: legged_gym's `noise_scales` for the base
+#: linear velocity, the angular velocity and the projected gravity (LeggedRobotCfg.noise, leggedrobotics/legged_gym,
+#: legged_gym/envs/base/legged_robot_config.py; 0.05 of the unit gravity vector is ~0.05 rad of tilt, used here for
+#: roll, pitch and yaw). No source gives the noise of Laelaps II's own IMU: these are the field's training levels.
+IMU_NOISE = {"imu_velocity": 0.1, "imu_gyro": 0.2, "imu_rpy": 0.05}
+
+
 @dataclasses.dataclass(frozen=True)
 class TaskConfig:
     """Everything that defines a trotting task except the arena and the robot."""
@@ -77,6 +84,10 @@ class TaskConfig:
     init_perturbation_seed: int = 0
     """Seed of the perturbation's own random stream, apart from the episode's seed, so that replicates of one seed
     keep its initial yaw and goal and differ only by the perturbation."""
+    imu_noise: float = 0.0
+    """Uniform noise on the IMU observation at this multiple of legged_gym's scales (`IMU_NOISE`: velocity 0.1 m/s,
+    gyro 0.2 rad/s, roll-pitch-yaw 0.05 rad at 1; 0: none, the paper's). Drawn per sample from the episode's random
+    state."""
     push: float = 0.0
     """Impulse of each lateral push on the trunk [N s] (0: none; `laelaps_dmc.env.pushes`)."""
     push_interval: Tuple[float, float] = (2.0, 4.0)
@@ -116,6 +127,10 @@ class TaskConfig:
                              "integer >= 0")
         if isinstance(self.history, bool) or int(self.history) != self.history or self.history < 1:
             raise ValueError(f"TaskConfig.history={self.history!r} must be a positive integer number of frames")
+        if isinstance(self.imu_noise, bool) or not isinstance(self.imu_noise, (int, float)) \
+                or not math.isfinite(self.imu_noise) or not 0.0 <= self.imu_noise <= 10.0:
+            raise ValueError(f"TaskConfig.imu_noise={self.imu_noise!r} must be a multiple in [0, 10] of the noise "
+                             "scales (0: no noise)")
         push, interval, duration = pushes.check(self.push, self.push_interval, self.push_duration)
         object.__setattr__(self, "push", push)
         object.__setattr__(self, "push_interval", interval)

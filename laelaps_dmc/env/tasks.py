@@ -26,7 +26,7 @@ from laelaps_dmc.control import energy as energy_lib
 from laelaps_dmc.env import metrics as metrics_lib
 from laelaps_dmc.env import pushes, rewards, scene
 from laelaps_dmc.env.arenas import Floor, TrottingArena
-from laelaps_dmc.env.config import TaskConfig
+from laelaps_dmc.env.config import IMU_NOISE, TaskConfig
 from laelaps_dmc.control.controller import (ACTION_LOWER, ACTION_NAMES, ACTION_UPPER, GAIN_ACTION_LOWER, GAIN_ACTION_NAMES,
                                     GAIN_ACTION_UPPER, NOMINAL_LEG_ACTION, TrotController, per_actuator,
                                     validate_action)
@@ -82,8 +82,12 @@ class Trot(composer.Task):
     def _build_observables(self):
         """The IMU with a `history`-frame buffer sampled every `observation_period` (eq. 11), and the gait phase."""
         cfg = self._config
-        for obs in self._robot.observables.imu:
+        for name, obs in zip(IMU_NOISE, self._robot.observables.imu):
             obs.configure(update_interval=cfg.observation_substeps, buffer_size=cfg.history, enabled=True)
+            if cfg.imu_noise:  # composer's corruptor, on every sample; its own stream (see initialize_episode)
+                half = cfg.imu_noise * IMU_NOISE[name]
+                obs.corruptor = lambda v, random_state, h=half: v + self._noise_rng.uniform(-h, h, np.shape(v))
+        self._noise_rng = np.random.RandomState(0)
         period = cfg.gait.T_step
         step_progress = observable.Generic(lambda physics: np.array([np.mod(physics.time(), period) / period]))
         step_progress.enabled = bool(cfg.step_progress)
@@ -255,6 +259,8 @@ class Trot(composer.Task):
                                                 self._config.push_duration, self._config.time_limit) \
             if self._config.push else None
         self._xfrc[self._trunk_id] = 0.0
+        if self._config.imu_noise:  # seeded by the episode, drawn apart from it: noise leaves the physics alone
+            self._noise_rng = np.random.RandomState(random_state.randint(2**31))
         self._robot.set_pose(physics, position=position, quaternion=quaternion)
         self._robot.set_velocity(physics, velocity=np.zeros(3), angular_velocity=np.zeros(3))
         physics.bind(self._home_joints).qvel = 0.0
