@@ -88,6 +88,9 @@ class TaskConfig:
     """Uniform noise on the IMU observation at this multiple of legged_gym's scales (`IMU_NOISE`: velocity 0.1 m/s,
     gyro 0.2 rad/s, roll-pitch-yaw 0.05 rad at 1; 0: none, the paper's). Drawn per sample from the episode's random
     state."""
+    privileged_state: bool = False
+    """Adds the observable `privileged_state` (`laelaps_dmc.env.privileged.FIELDS`: exact velocity, contacts, terrain,
+    randomisation factors, push, belt speed) for an asymmetric critic; the policy's observation stays eq. (11)."""
     push: float = 0.0
     """Impulse of each lateral push on the trunk [N s] (0: none; `laelaps_dmc.env.pushes`)."""
     push_interval: Tuple[float, float] = (2.0, 4.0)

@@ -24,7 +24,7 @@ from dm_env import specs
 
 from laelaps_dmc.control import energy as energy_lib
 from laelaps_dmc.env import metrics as metrics_lib
-from laelaps_dmc.env import pushes, rewards, scene
+from laelaps_dmc.env import privileged, pushes, rewards, scene
 from laelaps_dmc.env.arenas import Floor, TrottingArena
 from laelaps_dmc.env.config import IMU_NOISE, TaskConfig
 from laelaps_dmc.control.controller import (ACTION_LOWER, ACTION_NAMES, ACTION_UPPER, GAIN_ACTION_LOWER, GAIN_ACTION_NAMES,
@@ -92,6 +92,10 @@ class Trot(composer.Task):
         step_progress = observable.Generic(lambda physics: np.array([np.mod(physics.time(), period) / period]))
         step_progress.enabled = bool(cfg.step_progress)
         self._task_observables = {"step_progress": step_progress}
+        if cfg.privileged_state:  # for the critic only; sampled with the IMU, latest sample
+            state = observable.Generic(lambda physics: privileged.privileged_state(self, physics))
+            state.configure(update_interval=cfg.observation_substeps, enabled=True)
+            self._task_observables[privileged.KEY] = state
 
     # --- properties -------------------------------------------------------------------------------------------------
     @property

@@ -37,9 +37,13 @@ from laelaps_dmc.learning.torchrl_env import OBSERVATION_KEY
 SCALE_MAPPING = "biased_softplus_1.0"
 SCALE_LB = 1e-4
 
+#: The privileged state of an asymmetric critic (`laelaps_dmc.env.privileged`), when the task provides it.
+PRIVILEGED_KEY = "privileged_state"
 #: Keys a transition keeps in the replay buffer (everything SACLoss reads); metrics etc. go to the logs only.
 REPLAY_KEYS = (OBSERVATION_KEY, "action", ("next", OBSERVATION_KEY), ("next", "reward"), ("next", "done"),
                ("next", "terminated"), ("next", "truncated"))
+#: Also stored when the task has them: the critic's privileged state now and next.
+OPTIONAL_REPLAY_KEYS = (PRIVILEGED_KEY, ("next", PRIVILEGED_KEY))
 
 
 def _activation(name: str):
@@ -71,8 +75,12 @@ def make_actor(obs_dim: int, action_spec, hidden_sizes: Sequence[int] = (256, 25
 
 def make_qvalue(obs_dim: int, action_dim: int, hidden_sizes: Sequence[int] = (256, 256), activation: str = "relu",
                 device="cpu", norm: Optional[str] = None, dropout: Optional[float] = None,
-                batch_renorm_momentum: float = 0.01, batch_renorm_warmup: int = 10_000) -> ValueOperator:
+                batch_renorm_momentum: float = 0.01, batch_renorm_warmup: int = 10_000,
+                privileged_dim: int = 0) -> ValueOperator:
     """Q(observation, action) -> state_action_value; the losses make `num_qvalue_nets` independent copies.
+
+    privileged_dim > 0: an asymmetric critic, Q(observation, privileged_state, action), the privileged state of that
+    size (`laelaps_dmc.env.privileged`) read beside the observation.
 
     Args:
       norm: None (SAC), "layer" (DroQ: Linear -> Dropout -> LayerNorm -> activation, Hiraoka et al. 2022) or
@@ -92,10 +100,11 @@ def make_qvalue(obs_dim: int, action_dim: int, hidden_sizes: Sequence[int] = (25
                        for w in widths]
     else:
         raise ValueError(f"unknown critic norm {norm!r}; expected None, 'layer' or 'batch_renorm'")
-    net = MLP(in_features=obs_dim + action_dim, out_features=1, num_cells=widths,
+    net = MLP(in_features=obs_dim + privileged_dim + action_dim, out_features=1, num_cells=widths,
               activation_class=_activation(activation), norm_class=norm_class, norm_kwargs=norm_kwargs,
               dropout=dropout, device=device)
-    return ValueOperator(module=net, in_keys=["action", OBSERVATION_KEY])
+    in_keys = ["action", OBSERVATION_KEY] + ([PRIVILEGED_KEY] if privileged_dim else [])
+    return ValueOperator(module=net, in_keys=in_keys)
 
 
 def make_agent(env, hidden_sizes: Sequence[int] = (256, 256), activation: str = "relu", device="cpu",
@@ -108,8 +117,11 @@ def make_agent(env, hidden_sizes: Sequence[int] = (256, 256), activation: str = 
     obs_dim = int(env.observation_spec[OBSERVATION_KEY].shape[-1])
     action_spec = env.action_spec_unbatched if hasattr(env, "action_spec_unbatched") else env.action_spec
     actor = make_actor(obs_dim, action_spec, hidden_sizes, activation, device)
+    # The critic reads the task's privileged state when the task provides it; the actor never does.
+    privileged_dim = int(env.observation_spec[PRIVILEGED_KEY].shape[-1]) if PRIVILEGED_KEY in env.observation_spec \
+        else 0
     qvalue = make_qvalue(obs_dim, action_spec.shape[-1], critic_hidden_sizes or hidden_sizes, activation, device,
-                         **qvalue_kwargs)
+                         privileged_dim=privileged_dim, **qvalue_kwargs)
     with torch.no_grad(), set_exploration_type(ExplorationType.RANDOM):  # a dry run checks keys and shapes
         td = env.fake_tensordict().expand(2).to(device)  # a batch of 2: BatchRenorm1d needs a batch dimension
         actor(td)

@@ -76,7 +76,8 @@ class Run:
         n = batch.numel()
         self.counters["step"] += n
         self.counters["batches"] += 1
-        self.rb.extend(batch.select(*agent_lib.REPLAY_KEYS))
+        keys = agent_lib.REPLAY_KEYS + tuple(k for k in agent_lib.OPTIONAL_REPLAY_KEYS if k in batch.keys(True))
+        self.rb.extend(batch.select(*keys))
         level = run_log.last_episode_value(batch, "terrain_level")
         if level is not None:  # the terrain curriculum's level, where a resumed run's collectors start
             self.stats["terrain_level"] = level
