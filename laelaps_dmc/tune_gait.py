@@ -10,6 +10,10 @@ search space is `--space`:
   * `diagonal` - one (x0, y0, a) per diagonal pair, RF+LH and RH+LF (6 numbers);
   * `leg`      - one (x0, y0, a) per leg (12 numbers).
 
+On `trot_energy_gains` (whose action ends in the PV gains Kp, Kv of the hips and of the knees) the search adds those
+four numbers, within `controller.GAIN_LOWER` / `GAIN_UPPER`, started at `--start_gains` (default: the task's
+configured gains): `--space same` searches 7 numbers, the constant baseline a gains-learning agent must beat.
+
 Each candidate runs `--episodes` episodes with the seeds `--episode_seed`, `--episode_seed` + 1, ... (the seed sets
 the small initial yaw). The cost of a candidate is the mean over its episodes of
 
@@ -43,7 +47,8 @@ from absl import flags  # noqa: E402
 from laelaps_dmc import cli, suite  # noqa: E402
 from laelaps_dmc.env import metrics
 from laelaps_dmc.env.robot import LEGS  # noqa: E402
-from laelaps_dmc.control.controller import ACTION_LOWER_PER_LEG, ACTION_UPPER_PER_LEG  # noqa: E402
+from laelaps_dmc.control.controller import (ACTION_LOWER_PER_LEG, ACTION_UPPER_PER_LEG, GAIN_LOWER,  # noqa: E402
+                                            GAIN_UPPER)
 
 #: Legs (indices into LEGS = RF, RH, LF, LH) that share one (x0, y0, a) in each search space.
 SPACES = {
@@ -72,6 +77,8 @@ def define_flags(fv: flags.FlagValues = flags.FLAGS) -> None:
                        flag_values=fv)
     flags.DEFINE_list("start", ["-0.04", "-0.52", "0.06"], "initial mean (x0, y0, a) [m], used for every leg group",
                       flag_values=fv)
+    flags.DEFINE_list("start_gains", [], "on trot_energy_gains: initial mean Kp_hip,Kv_hip,Kp_knee,Kv_knee "
+                      "[N m/rad, N m s/rad] (default: the task's kp, kv)", flag_values=fv)
     flags.DEFINE_float("failure_cost", 5.0, "cost of an episode that misses the goal is failure_cost * "
                        "(2 - progress), progress = min(dx, goal) / goal in [0, 1]", flag_values=fv)
     flags.DEFINE_integer("seed", 0, "CMA-ES seed", flag_values=fv)
@@ -84,27 +91,33 @@ def define_flags(fv: flags.FlagValues = flags.FLAGS) -> None:
 # ------------------------------------------------------------------------------------------ search parametrisation
 
 
-def expand(params: np.ndarray, space: str) -> np.ndarray:
-    """The 12-number action (x0, y0, a per leg in RF, RH, LF, LH order) [m] from a search vector of `space`."""
+def expand(params: np.ndarray, space: str, gains: bool = False) -> np.ndarray:
+    """The action from a search vector of `space`: 12 numbers (x0, y0, a per leg in RF, RH, LF, LH order) [m],
+    then with `gains` the search vector's last four (Kp, Kv of the hips, Kp, Kv of the knees)."""
     groups = SPACES[space]
-    params = np.asarray(params, float).reshape(len(groups), 3)
+    params = np.asarray(params, float)
+    gait = params[:3 * len(groups)].reshape(len(groups), 3)
     action = np.empty((4, 3))
-    for group, values in zip(groups, params):
+    for group, values in zip(groups, gait):
         action[list(group)] = values
-    return action.ravel()
+    return np.concatenate([action.ravel(), params[3 * len(groups):]]) if gains else action.ravel()
 
 
-def to_unit(params: np.ndarray, space: str) -> np.ndarray:
-    """Physical [m] -> the [0, 1] coordinates CMA-ES works in (per action bound)."""
+def _bounds(space: str, gains: bool):
     n = len(SPACES[space])
     lo, hi = np.tile(ACTION_LOWER_PER_LEG, n), np.tile(ACTION_UPPER_PER_LEG, n)
+    return (np.concatenate([lo, GAIN_LOWER]), np.concatenate([hi, GAIN_UPPER])) if gains else (lo, hi)
+
+
+def to_unit(params: np.ndarray, space: str, gains: bool = False) -> np.ndarray:
+    """Physical [m; gains in N m/rad, N m s/rad] -> the [0, 1] coordinates CMA-ES works in (per action bound)."""
+    lo, hi = _bounds(space, gains)
     return (np.asarray(params, float) - lo) / (hi - lo)
 
 
-def from_unit(z: np.ndarray, space: str) -> np.ndarray:
-    """[0, 1] coordinates -> physical parameters [m], clipped to the action bounds."""
-    n = len(SPACES[space])
-    lo, hi = np.tile(ACTION_LOWER_PER_LEG, n), np.tile(ACTION_UPPER_PER_LEG, n)
+def from_unit(z: np.ndarray, space: str, gains: bool = False) -> np.ndarray:
+    """[0, 1] coordinates -> physical parameters, clipped to the action bounds."""
+    lo, hi = _bounds(space, gains)
     return lo + np.clip(np.asarray(z, float), 0.0, 1.0) * (hi - lo)
 
 
@@ -269,8 +282,9 @@ def search(config: Dict, log: EvaluationLog, output: str, num_workers: int = 1, 
     import cma
     from tqdm.auto import tqdm
 
-    space = config["space"]
-    start = to_unit(np.tile(config["start"], len(SPACES[space])), space)
+    space, gains = config["space"], "start_gains" in config
+    start = to_unit(np.concatenate([np.tile(config["start"], len(SPACES[space])), config.get("start_gains", [])]),
+                    space, gains)
     # cma reads seed 0 as "seed from the clock": shift by one so every --seed is reproducible.
     es = cma.CMAEvolutionStrategy(start, config["sigma0"], {
         "seed": config["seed"] + 1, "popsize": config["popsize"], "bounds": [0.0, 1.0],
@@ -283,7 +297,7 @@ def search(config: Dict, log: EvaluationLog, output: str, num_workers: int = 1, 
     try:
         while not es.stop():
             z = es.ask()
-            candidates = [expand(from_unit(zi, space), space) for zi in z]
+            candidates = [expand(from_unit(zi, space, gains), space, gains) for zi in z]
             records = _evaluate_generation(candidates, config, log, pool, bar)
             es.tell(z, [r["cost"] for r in records])
             generation += 1
@@ -311,9 +325,11 @@ def format_table(records: List[Dict], space: str) -> str:
     head = "rank  cost   CoT    success  speed(m/s)  " + "  ".join(f"{g} (x0, y0, a)" for g in groups)
     rows = [head]
     for i, r in enumerate(records):
-        a = np.asarray(r["action"]).reshape(4, 3)
+        a = np.asarray(r["action"][:12]).reshape(4, 3)
         cot = "  n/a" if r["cost_of_transport"] is None else f"{r['cost_of_transport']:.3f}"
         vals = "  ".join("({:+.4f}, {:+.4f}, {:.4f})".format(*a[g[0]]) for g in SPACES[space])
+        if len(r["action"]) == 16:
+            vals += "  gains (Kp, Kv hip; Kp, Kv knee) ({:.0f}, {:.1f}; {:.0f}, {:.1f})".format(*r["action"][12:])
         rows.append(f"{i:>4}  {r['cost']:.3f}  {cot}  {r['success']:>6.0%}   {r['speed']:.3f}       {vals}")
     return "\n".join(rows)
 
@@ -341,6 +357,28 @@ def check_flags(f) -> None:
     bounds = f"three numbers x0,y0,a [m] within {ACTION_LOWER_PER_LEG.tolist()} .. {ACTION_UPPER_PER_LEG.tolist()}"
     cli.check(start.shape == (3,) and bool(np.all((start >= ACTION_LOWER_PER_LEG) & (start <= ACTION_UPPER_PER_LEG))),
               "start", ",".join(f.start), bounds)
+    if f.start_gains:
+        cli.check(_has_gains(f.task), "start_gains", ",".join(f.start_gains),
+                  "empty: the task's action has no gains (only trot_energy_gains has)")
+        try:
+            gains = np.array([float(v) for v in f.start_gains])
+        except ValueError:
+            gains = np.array([np.nan])
+        cli.check(gains.shape == (4,) and bool(np.all((gains >= GAIN_LOWER) & (gains <= GAIN_UPPER))), "start_gains",
+                  ",".join(f.start_gains), f"four numbers within {GAIN_LOWER.tolist()} .. {GAIN_UPPER.tolist()}")
+
+
+def _has_gains(task: str) -> bool:
+    """Whether the task's action ends in the four PV gains (16 numbers)."""
+    return suite.build_task(task).action_spec(None).shape == (16,)
+
+
+def _start_gains(f, task_kwargs: Dict) -> List[float]:
+    if f.start_gains:
+        return [float(v) for v in f.start_gains]
+    config = suite.build_task(f.task, **task_kwargs).config
+    (kp_hip, kp_knee), (kv_hip, kv_knee) = config.kp, config.kv
+    return [float(kp_hip), float(kv_hip), float(kp_knee), float(kv_knee)]
 
 
 def _goal_distance(task: str, task_kwargs: Dict) -> float:
@@ -353,7 +391,9 @@ def search_config(f) -> Dict:
     return {"optimiser": "CMA-ES (cma package)", "task": f.task, "task_kwargs": task_kwargs, "space": f.space,
             "seeds": list(range(f.episode_seed, f.episode_seed + f.episodes)), "popsize": f.popsize,
             "generations": f.generations, "sigma0": f.sigma0, "start": [float(v) for v in f.start],
-            "failure_cost": f.failure_cost, "seed": f.seed, "goal_distance": _goal_distance(f.task, task_kwargs)}
+            "failure_cost": f.failure_cost, "seed": f.seed, "goal_distance": _goal_distance(f.task, task_kwargs),
+            # Only a gains search has the key, so the logs of gait-only searches keep resuming.
+            **({"start_gains": _start_gains(f, task_kwargs)} if _has_gains(f.task) else {})}
 
 
 def run(f) -> int:
@@ -368,7 +408,8 @@ def run(f) -> int:
     gait = search(config, log, f.output, f.num_workers, f.progress, f.runners_up)
     top = ranked(log.records.values(), f.runners_up + 1)
     print(format_table(top, f.space))
-    print(f"best action (12 numbers, RF RH LF LH): {json.dumps([round(v, 5) for v in gait['action']])}")
+    what = "12 gait numbers, RF RH LF LH" + (", then the 4 gains" if len(gait["action"]) == 16 else "")
+    print(f"best action ({what}): {json.dumps([round(v, 5) for v in gait['action']])}")
     print(f"{len(log.records)} candidates, {len(log.records) * len(config['seeds'])} episodes; "
           f"{time.time() - t0:.0f} s in this run; wrote {f.output}")
     return 0

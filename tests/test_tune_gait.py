@@ -110,3 +110,25 @@ def test_two_worker_processes_give_the_serial_search(tmp_path):
     tune_gait.run(_flags(*args, "--num_workers", "2", "--output", str(tmp_path / "parallel.json")))
     serial, parallel = (json.loads((tmp_path / f"{n}.json").read_text()) for n in ("serial", "parallel"))
     assert parallel["action"] == serial["action"] and parallel["episodes"] == serial["episodes"]
+
+
+def test_a_gains_search_tunes_seven_numbers_within_the_gain_box_and_resumes(tmp_path, capsys):
+    from laelaps_dmc.control.controller import GAIN_LOWER, GAIN_UPPER
+    out = str(tmp_path / "gains.json")
+    args = ["--task", "trot_energy_gains", "--task_kwargs", SHORT, "--episodes", "1", "--popsize", "3",
+            "--generations", "2", "--output", out]
+    assert tune_gait.run(_flags(*args)) == 0
+    gait = json.load(open(out))
+    action = np.asarray(gait["action"])
+    assert action.shape == (16,)
+    assert np.all((action[12:] >= GAIN_LOWER) & (action[12:] <= GAIN_UPPER))
+    assert (action[:12].reshape(4, 3) == action[:3]).all()  # --space same: one (x0, y0, a) for every leg
+    assert gait["search"]["start_gains"] == [2000.0, 40.0, 2000.0, 60.0]  # the task's default gains
+    log = str(tmp_path / "gains_evaluations.jsonl")
+    n = len(open(log).readlines())
+    capsys.readouterr()
+    assert tune_gait.run(_flags(*args)) == 0  # the same search again: replayed from the log, nothing simulated
+    assert len(open(log).readlines()) == n and "resuming" in capsys.readouterr().err
+    # The 12-number tasks have no gains to start from.
+    with pytest.raises(cli.FlagError, match="start_gains"):
+        tune_gait.run(_flags("--start_gains", "2000,40,2000,60", "--output", str(tmp_path / "g.json")))
