@@ -6,7 +6,8 @@ the paper's section 4.
         --output_dir reports/trot_energy
 
 Policies (`--policy`, comma-separated): `nominal` (the task's constant action), `random` (uniform, seeded per
-episode), `constant:PATH.json` (the "action" of a JSON file such as `tune_gait`'s output) or a trained `policy.pt`.
+episode), `constant:PATH.json` (the "action" of a JSON file such as `tune_gait`'s output), a trained `policy.pt`
+or its ONNX export (`PATH.onnx`, run in onnxruntime as on the robot).
 Every entry is checked before the first episode runs.
 
 Protocol: each policy runs `--episodes` (10) deterministic episodes with the seeds `--seed`, `--seed` + 1, ... (the
@@ -124,7 +125,8 @@ def _quiet_worker():
 def version_note(policy_spec) -> Optional[str]:
     """The one-line version mismatch of a policy.pt spec (None: none, or not a policy file)."""
     spec = str(policy_spec)
-    if spec in policy_lib.NAMED_POLICIES or spec.startswith(policy_lib.CONSTANT_PREFIX):
+    if spec in policy_lib.NAMED_POLICIES or spec.startswith(policy_lib.CONSTANT_PREFIX) or \
+            spec.endswith(policy_lib.ONNX_SUFFIX):
         return None
     return versions.version_mismatch(getattr(policy_lib.load_policy(spec), "versions", None), spec)
 

@@ -151,3 +151,21 @@ def test_missing_output_directories_are_created(tmp_path):
         export.export(SHIPPED, str(tmp_path / "a_file" / "robot.onnx"))
     with pytest.raises(cli.FlagError, match=r"--output=.*not allowed; expected a file name, not a directory"):
         export.export(SHIPPED, str(tmp_path / "new"))
+
+
+def test_evaluate_runs_the_exported_file_as_the_robot_would(shipped_onnx, tmp_path):
+    """An `.onnx` policy spec runs in onnxruntime: the same goals and nearly the same CoT as the policy.pt it came
+    from (float32 inference moves the chaotic trajectories by a little)."""
+    from laelaps_dmc import evaluate
+    onnx_path = shipped_onnx[0]
+    torch_run = evaluate.evaluate("trot_energy", SHIPPED, 2, 100)
+    onnx_run = evaluate.evaluate("trot_energy", onnx_path, 2, 100)
+    assert onnx_run["summary"]["success"]["mean"] == torch_run["summary"]["success"]["mean"] == 1.0
+    assert onnx_run["summary"]["cost_of_transport"]["mean"] == pytest.approx(
+        torch_run["summary"]["cost_of_transport"]["mean"], rel=0.03)
+    from laelaps_dmc.learning import policy as policy_lib
+    with pytest.raises(FileNotFoundError, match="does not exist"):
+        policy_lib.check_policy_spec(str(tmp_path / "missing.onnx"))
+    env = suite.load("laelaps", "trot_energy_gains", task_kwargs={"random": 0})
+    with pytest.raises(ValueError, match="this task has 90 and 16"):
+        policy_lib.make_policy(onnx_path, env)

@@ -250,6 +250,8 @@ def make_policy(spec, env, seed: Optional[int] = None) -> PolicyFn:
         return random_policy(env, seed)
     if isinstance(spec, str) and spec.startswith(CONSTANT_PREFIX):
         return constant_policy(spec[len(CONSTANT_PREFIX):], env)
+    if isinstance(spec, (str, os.PathLike)) and os.fspath(spec).endswith(ONNX_SUFFIX):
+        return onnx_policy(os.fspath(spec), env)
     return load_policy(spec)
 
 
@@ -265,6 +267,43 @@ def constant_policy(path, env) -> PolicyFn:
     spec = env.action_spec()
     action = load_constant_action(path, spec.minimum, spec.maximum)
     return lambda observation: action
+
+
+#: A policy exported by `python -m laelaps_dmc.export` (run in onnxruntime, as on the robot).
+ONNX_SUFFIX = ".onnx"
+
+
+def _onnx_session(path: str):
+    try:
+        import onnxruntime as ort
+    except ImportError:
+        raise ValueError(f"policy {path!r}: running an ONNX policy needs onnxruntime (pip install -e \".[export]\")") \
+            from None
+    if not os.path.isfile(path):
+        raise FileNotFoundError(f"ONNX policy {path} does not exist")
+    try:
+        return ort.InferenceSession(path, providers=["CPUExecutionProvider"])
+    except Exception as e:  # onnxruntime raises its own exception types for a file it cannot read
+        raise ValueError(f"ONNX policy {path}: onnxruntime cannot load it ({e})") from None
+
+
+def onnx_policy(path: str, env) -> PolicyFn:
+    """The exported actor of `path` in onnxruntime: the flat eq. (11) observation in, the action [m] out (float32
+    inside, as on the robot), clipped to `env`'s bounds like a policy.pt's."""
+    session = _onnx_session(path)
+    spec = env.action_spec()
+    inputs, outputs = session.get_inputs()[0], session.get_outputs()[0]
+    obs_dim = flatten_observation({k: np.zeros(v.shape) for k, v in env.observation_spec().items()}).shape[0]
+    if inputs.shape[-1] != obs_dim or outputs.shape[-1] != spec.shape[0]:
+        raise ValueError(f"ONNX policy {path}: maps {inputs.shape[-1]} observations to {outputs.shape[-1]} actions; "
+                         f"this task has {obs_dim} and {spec.shape[0]}")
+    name = inputs.name
+
+    def act(observation):
+        flat = flatten_observation(observation)[None].astype(np.float32)
+        action = session.run(None, {name: flat})[0][0].astype(np.float64)
+        return np.clip(action, spec.minimum, spec.maximum)
+    return act
 
 
 def check_policy_spec(spec, lower=None, upper=None) -> None:
@@ -284,5 +323,7 @@ def check_policy_spec(spec, lower=None, upper=None) -> None:
     spec = os.fspath(spec)
     if spec.startswith(CONSTANT_PREFIX):
         load_constant_action(spec[len(CONSTANT_PREFIX):], lower, upper)
+    elif spec.endswith(ONNX_SUFFIX):
+        _onnx_session(spec)
     else:
         load_policy(spec)
