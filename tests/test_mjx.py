@@ -328,3 +328,11 @@ def test_train_with_the_mjx_backend(tmp_path):
     policy = policy_lib.load_policy(tmp_path / "run" / "policy.pt")
     env = suite.load("laelaps", "trot_energy", task_kwargs={"random": 0})
     assert np.isfinite(env.step(policy(observations.flatten_observation(env.reset().observation))).reward)
+
+
+def test_options_only_the_mujoco_backend_runs_are_refused_by_name():
+    from laelaps_dmc.mjx import model as mjx_model
+    for kwargs, name in (({"push": 10.0}, "push"), ({"imu_noise": 1.0}, "imu_noise"),
+                         ({"privileged_state": True}, "privileged_state")):
+        with pytest.raises(ValueError, match=f"{name}=.*MuJoCo backend only"):
+            mjx_model.task_params("trot_energy", kwargs)

@@ -5,7 +5,7 @@ compares its compiled arrays with the composer model's); `model_layout` finds th
 `task_params` turns a suite task into `Params` (arrays: gains, limits, gait, weights, reward index, termination) and
 `Static` (the jit's static arguments): the compiled step does not depend on the task, only on `Static`.
 Only the level-ground tasks with the eq. (10) action are supported (`SUPPORTED_TASKS`: the paper's four); domain
-randomisation and `step_progress` are refused.
+randomisation, `step_progress`, pushes, IMU noise and the privileged state are refused.
 """
 
 from __future__ import annotations
@@ -147,6 +147,9 @@ def task_params(task_name: str, task_kwargs: Optional[Dict[str, Any]] = None, mo
         raise ValueError("the MJX backend does not run domain randomisation (randomize_* task arguments)")
     if config.step_progress:
         raise ValueError("the MJX backend does not add the step_progress observation")
+    for name, off in (("push", 0.0), ("imu_noise", 0.0), ("privileged_state", False)):
+        if getattr(config, name) != off:
+            raise ValueError(f"the MJX backend does not run {name}={getattr(config, name)!r} (MuJoCo backend only)")
     if abs(config.physics_timestep - scene.timestep()) > 1e-12:
         raise ValueError(f"physics_timestep={config.physics_timestep} differs from assets/scene.xml's "
                          f"{scene.timestep()} s, which the MJX model uses")
