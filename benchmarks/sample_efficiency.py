@@ -77,10 +77,15 @@ CONFIGS: Dict[str, List[str]] = {
     "sac_utd2_coarse": ["--utd_ratio", "2", "--train_physics_timestep", "0.0004"],
     "crossq_coarse": ["--algo", "crossq", "--train_physics_timestep", "0.0004"],
     "droq_coarse": ["--algo", "droq", "--train_physics_timestep", "0.0004"],
+    # The tuned entropy target: acting the tuned gait (two corners of the box) with a pre-tanh std of 0.4 has an
+    # entropy of -36 nats, far below SAC's default target -12 (benchmarks/entropy_at_the_gait.py), so the default
+    # entropy coefficient pushes the policy away from the efficient corner. -36 = -3 per action dimension.
+    "sac_lowent": ["--target_entropy", "-36"],
+    "crossq_lowent": ["--algo", "crossq", "--target_entropy", "-36"],
 }
 #: The from-scratch race (--from_scratch): its configurations, and its own target (every goal at CoT <= 1.2).
-FROM_SCRATCH = ("paper_sac", "sac_coarse", "crossq_scratch", "crossq_coarse", "sac_utd2", "sac_utd2_coarse",
-                "droq_scratch", "droq_coarse")
+FROM_SCRATCH = ("paper_sac", "sac_coarse", "sac_lowent", "crossq_scratch", "crossq_coarse", "crossq_lowent",
+                "sac_utd2", "sac_utd2_coarse", "droq_scratch", "droq_coarse")
 FROM_SCRATCH_COT = 1.2
 EVAL_EPISODES = 5
 
