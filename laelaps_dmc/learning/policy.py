@@ -277,7 +277,7 @@ def _onnx_session(path: str):
     try:
         import onnxruntime as ort
     except ImportError:
-        raise ValueError(f"policy {path!r}: running an ONNX policy needs onnxruntime (pip install -e \".[export]\")") \
+        raise ValueError(f"policy {path!r}: running an ONNX policy needs onnxruntime (pip install -e \".[onnx]\")") \
             from None
     if not os.path.isfile(path):
         raise FileNotFoundError(f"ONNX policy {path} does not exist")
