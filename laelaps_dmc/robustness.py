@@ -126,13 +126,19 @@ def _fmt(value, digits=2, percent=False):
     return f"{100 * value:.0f} %" if percent else f"{value:.{digits}f}"
 
 
+def _ordered(conditions: Dict) -> List[str]:
+    """Condition names in `CONDITIONS` order (robustness.json, strict JSON with sorted keys, loses the order)."""
+    return [n for n in CONDITIONS if n in conditions] + sorted(n for n in conditions if n not in CONDITIONS)
+
+
 def markdown(results: List[Dict]) -> str:
     """Per policy: a row per condition (goals, falls, CoT [95 %], |yaw|), then the summary line."""
     lines = []
     for r in results:
         lines += [f"### {r['label']}", "",
                   "| condition | reached goal | fell | CoT [95 %] (episodes) | max abs yaw (rad) |", "|---|---|---|---|---|"]
-        for name, c in r["conditions"].items():
+        for name in _ordered(r["conditions"]):
+            c = r["conditions"][name]
             s, ci = c["summary"], c["ci95"]
             cot = statistics.format_interval({"mean": s["cost_of_transport"]["mean"], **ci["cost_of_transport"]}, 2)
             lines.append(f"| {name} | {_fmt(s['success']['mean'], percent=True)} | "
@@ -148,7 +154,7 @@ def markdown(results: List[Dict]) -> str:
 
 def summary_table(results: List[Dict]) -> str:
     """One row per policy: the goal rate under each condition, then the worst one and the mean CoT."""
-    names = list(results[0]["conditions"])
+    names = _ordered(results[0]["conditions"])
     lines = ["| policy | " + " | ".join(names) + " | worst | mean CoT |", "|---|" + "---|" * (len(names) + 2)]
     for r in results:
         cells = [_fmt(r["conditions"][n]["summary"]["success"]["mean"], percent=True) for n in names]
