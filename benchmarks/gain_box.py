@@ -174,10 +174,14 @@ def _failed(r: Dict, base: Dict) -> List[str]:
     return failed(r, base[(r["gait"], r["seed"])])
 
 
-def sweep_one_at_a_time(points: int, seeds, seconds: float, gait_set) -> List[Dict]:
+def sweep_one_at_a_time(points: int, seeds, seconds: float, gait_set, factors=None) -> List[Dict]:
+    """Each gain over `points` log-spaced values (`factors` (low, high) of its default; default WIDE_LOWER..UPPER),
+    the default included, the others at their defaults."""
     rows = []
     for i, name in enumerate(GAIN_NAMES):
-        for value in sorted(set(np.geomspace(WIDE_LOWER[i], WIDE_UPPER[i], points).tolist()) | {DEFAULT[i]}):
+        low, high = (WIDE_LOWER[i], WIDE_UPPER[i]) if factors is None else (factors[0] * DEFAULT[i],
+                                                                             factors[1] * DEFAULT[i])
+        for value in sorted(set(np.geomspace(low, high, points).tolist()) | {DEFAULT[i]}):
             gains = DEFAULT.copy()
             gains[i] = value
             for gait_name, gait in gait_set.items():
@@ -227,15 +231,25 @@ def main(argv=None) -> int:
     parser.add_argument("--points", type=int, default=9, help="values per gain in the one-at-a-time sweep")
     parser.add_argument("--seeds", default="0,1")
     parser.add_argument("--seconds", type=float, default=10.0, help="episode length [s]")
+    parser.add_argument("--factors", default=None, help="LOW,HIGH: sweep each gain from LOW to HIGH times its "
+                        "default (default: WIDE_LOWER to WIDE_UPPER, about a decade either side)")
     parser.add_argument("--output", required=True)
     args = parser.parse_args(argv)
     if args.points < 3 or not args.seconds > 0:
         parser.error("--points must be >= 3 and --seconds > 0")
     seeds = [int(s) for s in args.seeds.split(",")]
+    factors = None
+    if args.factors:
+        try:
+            factors = tuple(float(v) for v in args.factors.split(","))
+        except ValueError:
+            factors = ()
+        if len(factors) != 2 or not 0 < factors[0] < 1 < factors[1]:
+            parser.error(f"--factors={args.factors!r} must be LOW,HIGH with 0 < LOW < 1 < HIGH")
     t0 = time.time()
     gait_set = gaits()
     base = baselines(seeds, args.seconds, gait_set)
-    rows = sweep_one_at_a_time(args.points, seeds, args.seconds, gait_set)
+    rows = sweep_one_at_a_time(args.points, seeds, args.seconds, gait_set, factors)
     box = edges(rows, base)
     corner_rows = corners(box, seeds, args.seconds, gait_set)
     corner_events = sorted({e for r in corner_rows for e in _failed(r, base)})
