@@ -180,6 +180,15 @@ class Trot(composer.Task):
         """The 500 Hz samples the last agent step integrated: (tau [N m], qdot [rad/s]), each (n_ticks + 1, 8)."""
         return self._meter.tau.copy(), self._meter.qdot.copy()
 
+    @property
+    def tick_targets(self):
+        """The joint targets of the control tick that ran last: (q_des [rad], qdot_des [rad/s]), each (8,) in actuator
+        order. For tick observers (`LaelapsEnvironment.add_tick_callback`)."""
+        if getattr(self, "_targets", None) is None or self._tick == 0:
+            raise RuntimeError("no control tick has run in this agent step yet")
+        k = self._tick - 1
+        return self._targets.q_des[k].copy(), self._targets.qdot_des[k].copy()
+
     def action_spec(self, physics):
         return specs.BoundedArray(shape=(12,), dtype=np.float64, minimum=ACTION_LOWER, maximum=ACTION_UPPER,
                                   name="\t".join(ACTION_NAMES))

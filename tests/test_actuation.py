@@ -1,0 +1,89 @@
+"""What the motors do under a policy: gains recorded as commanded, torques within their limits, a stiffer loop
+tracking the toes more closely, and the report's command refusing bad input by name."""
+
+import json
+
+import numpy as np
+import pytest
+from absl import flags
+
+from laelaps_dmc import actuation, cli
+from laelaps_dmc.control.controller import NOMINAL_LEG_ACTION
+
+#: Two seconds: the standing start's first gait cycle and one more.
+SHORT = {"time_limit": 2.0, "goal_distance": 100.0}
+
+
+def _gait_with_gains(tmp_path, gains, name):
+    path = tmp_path / name
+    path.write_text(json.dumps({"action": list(np.tile(NOMINAL_LEG_ACTION, 4)) + [float(g) for g in gains]}))
+    return "constant:" + str(path)
+
+
+def test_the_gains_recorded_are_the_commanded_ones_and_the_torques_stay_within_their_limits(tmp_path):
+    gains = (1500.0, 35.0, 2500.0, 80.0)
+    summary, arrays, limit = actuation.run_episode("trot_energy_gains", _gait_with_gains(tmp_path, gains, "g.json"),
+                                                   seed=0, task_kwargs=SHORT)
+    assert arrays["tau"].shape == (1000, 8) and arrays["toe_error"].shape == (1000, 4)  # 2 s of 2 ms ticks
+    np.testing.assert_allclose(np.diff(arrays["t"]), 0.002, atol=1e-12)
+    np.testing.assert_allclose(limit, np.tile([70.21, 109.76], 4))  # paper section 2.2
+    # The first step starts with the task's gains (config.kp, kv), then the action's act from its first tick.
+    assert summary["kp_hip_max"] == summary["kp_hip_min"] == gains[0]
+    assert summary["kv_knee_max"] == summary["kv_knee_min"] == gains[3]
+    assert np.all(np.abs(arrays["tau"]) <= limit + 1e-9)
+    assert 0 < summary["peak_torque_fraction_knee"] <= 1 and 0 < summary["peak_torque_fraction_hip"] <= 1
+    assert summary["toe_error_rms"] < summary["toe_error_p95"] < summary["toe_error_max"]
+    assert summary["min_joint_limit_margin"] > 0 and summary["joint_limit_ticks"] == 0
+    json.dumps(summary, allow_nan=False)
+
+
+def test_a_stiffer_loop_tracks_the_toes_more_closely(tmp_path):
+    soft = actuation.run_episode("trot_energy_gains", _gait_with_gains(tmp_path, (800, 25, 800, 60), "soft.json"),
+                                 seed=0, task_kwargs=SHORT)[0]
+    stiff = actuation.run_episode("trot_energy_gains", _gait_with_gains(tmp_path, (4000, 60, 4000, 90), "stiff.json"),
+                                  seed=0, task_kwargs=SHORT)[0]
+    assert stiff["toe_error_rms"] < 0.85 * soft["toe_error_rms"], (soft["toe_error_rms"], stiff["toe_error_rms"])
+
+
+def test_the_steady_window_leaves_out_the_start_and_is_undefined_when_the_episode_ends_inside_it():
+    t = np.arange(1, 11) * 0.2  # 10 ticks over 2 s, 5 of them after 1 s
+    tau = np.zeros((10, 8))
+    tau[0, 0] = 70.21  # a hip at its limit in the first tick only
+    arrays = {"t": t, "tau": tau, "toe_error": np.full((10, 4), 0.002), "kp": np.full((10, 8), 2000.0),
+              "kv": np.full((10, 8), 40.0), "limit_margin": np.full((10, 8), 0.5)}
+    limit = np.tile([70.21, 109.76], 4)
+    s = actuation.episode_summary(arrays, limit, {"cost_of_transport": float("nan"), "success": True})
+    assert s["peak_torque_fraction_hip"] == 1.0 and s["saturated_share_hip"] == pytest.approx(0.1)
+    assert s["peak_torque_fraction_hip_steady"] == 0.0 and s["saturated_share_hip_steady"] == 0.0
+    assert s["toe_error_rms"] == pytest.approx(2.0) and s["cost_of_transport"] is None  # mm; NaN never reported
+    early = {k: v[:4] for k, v in arrays.items()}
+    s = actuation.episode_summary(early, limit, {"success": False, "fallen": True})
+    assert s["peak_torque_fraction_hip_steady"] is None and s["toe_error_max_steady"] is None
+    table = actuation.markdown_table(actuation.summarise([s], resamples=100), limit)
+    assert "n/a" in table and "nan" not in table.lower()
+
+
+def _flags(*args):
+    fv = flags.FlagValues()
+    actuation.define_flags(fv)
+    fv(["actuation", *args])
+    return fv
+
+
+@pytest.mark.parametrize("args, match", [(["--episodes", "0"], "--episodes=0"),
+                                         (["--task", "gallop"], "--task='gallop'"),
+                                         (["--policy", "missing.pt"], "missing.pt")])
+def test_bad_input_is_a_one_line_error_naming_the_value(args, match):
+    with pytest.raises(cli.FlagError, match=match):
+        actuation.run(_flags(*args))
+
+
+def test_the_report_writes_its_table_json_and_plot(tmp_path):
+    out = tmp_path / "report"
+    assert actuation.run(_flags("--task", "trot_energy", "--episodes", "2", "--task_kwargs", json.dumps(SHORT),
+                                "--output_dir", str(out))) == 0
+    report = json.loads((out / "actuation.json").read_text())
+    assert [e["seed"] for e in report["episodes"]] == [100, 101]
+    assert report["summary"]["kp_hip_max"]["mean"] == 2000.0  # trot_energy: the fixed default gains
+    assert "python -m laelaps_dmc.actuation" in (out / "actuation.md").read_text()
+    assert (out / "actuation.png").stat().st_size > 10_000
