@@ -156,6 +156,22 @@ def test_the_torchrl_transform_and_the_policy_file_use_the_same_prior(tmp_path):
         action_prior.resolve(str(tmp_path / "missing.json"), spec.minimum, spec.maximum)
 
 
+def test_a_prior_on_a_bound_is_moved_just_inside_and_the_tuned_gait_is_left_alone():
+    env = suite.load("laelaps", "trot_energy_gains")
+    spec = env.action_spec()
+    nominal = env.task.nominal_action
+    assert nominal[15] == spec.minimum[15]  # the default knee Kv is the gain box's lower bound
+    prior = action_prior.resolve("nominal", spec.minimum, spec.maximum, nominal)
+    margin = action_prior.BOUND_MARGIN * (spec.maximum - spec.minimum)
+    np.testing.assert_allclose(prior[15], spec.minimum[15] + margin[15])
+    np.testing.assert_array_equal(prior[:15], nominal[:15])
+    # Both halves of the map still reach their bound: u = -1 gives the lower one.
+    np.testing.assert_allclose(action_prior.to_physical(-np.ones(16), spec.minimum, spec.maximum, prior), spec.minimum)
+    spec12 = suite.load("laelaps", "trot_energy").action_spec()
+    tuned = np.asarray(json.load(open(action_prior.TUNED_GAIT_FILE))["action"])
+    np.testing.assert_array_equal(action_prior.resolve("tuned", spec12.minimum, spec12.maximum), tuned)
+
+
 def test_a_wall_clock_budget_stops_the_run_with_its_final_evaluation(tmp_path):
     logdir = str(tmp_path / "run")
     proc = _run("--total_steps", "100000", "--max_train_seconds", "6", "--eval_every_seconds", "3", "--logdir",

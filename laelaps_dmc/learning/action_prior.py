@@ -12,6 +12,7 @@ from a gait that already trots instead of from the middle of the box.
 from __future__ import annotations
 
 import json
+import logging
 import os
 from typing import Optional
 
@@ -20,6 +21,11 @@ import numpy as np
 BOX = "box"
 NOMINAL = "nominal"
 TUNED = "tuned"
+#: How far inside the bounds `resolve` moves a named or file prior that lies on (or within this of) one, as a fraction
+#: of the bound's range. CMA-ES (tune_gait) and the task's defaults can sit exactly on a bound (trot_energy_gains'
+#: default knee Kv 60 N m s/rad is its lower bound), where one side of the map would collapse to a point; 1e-4 of the
+#: range moves the shipped tuned gait not at all (its x0 is 5e-4 of the range inside) and a gain by ~0.01.
+BOUND_MARGIN = 1e-4
 #: The gait `tuned` names: the CMA-ES result shipped in the repository (python -m laelaps_dmc.tune_gait).
 TUNED_GAIT_FILE = os.path.join(os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)))), "agents", "tuned_gait",
                                "gait.json")
@@ -63,17 +69,31 @@ def resolve(spec: str, low, high, nominal_action=None) -> Optional[np.ndarray]:
     if spec == NOMINAL:
         if nominal_action is None:
             raise ValueError("action_prior='nominal' needs the task's nominal action")
-        return check(nominal_action, low, high)
+        return check(inside(nominal_action, low, high, spec), low, high)
     if spec == TUNED:
         if not os.path.isfile(TUNED_GAIT_FILE):
             raise FileNotFoundError(f"action_prior='tuned' reads {TUNED_GAIT_FILE}, which this installation lacks "
                                     "(install from a clone of the repository, or pass the gait JSON's path)")
         spec = TUNED_GAIT_FILE
     try:
-        return check(load_constant_action(spec, low, high), low, high)
+        return check(inside(load_constant_action(spec, low, high), low, high, spec), low, high)
     except FileNotFoundError:
         raise FileNotFoundError(f"action_prior={spec!r}: expected box, nominal, tuned or a gait JSON file with "
                                 "\"action\"; the file does not exist") from None
+
+
+def inside(prior, low, high, name: str = "prior") -> np.ndarray:
+    """`prior` with each entry on a bound, or within `BOUND_MARGIN` of its range from one, moved to that margin
+    (logged): a prior within the bounds always maps both halves of [-1, 1] onto a segment."""
+    prior, low, high = (np.asarray(v, np.float64) for v in (prior, low, high))
+    margin = BOUND_MARGIN * (high - low)
+    moved = np.clip(prior, low + margin, high - margin)
+    changed = np.flatnonzero(moved != prior)
+    if changed.size:
+        logging.warning("action prior %s: entries %s lie on or next to a bound; moved %s of the range inside "
+                        "(%s)", name, changed.tolist(), BOUND_MARGIN,
+                        ", ".join(f"[{i}] {prior[i]:.6g} -> {moved[i]:.6g}" for i in changed))
+    return moved
 
 
 def load_constant_action(path, lower=None, upper=None) -> np.ndarray:
