@@ -17,10 +17,13 @@ knees). An observer after every 2 ms control tick records the events a gain sett
 
 and, for information, the joints' RMS tracking error [rad] (a softer loop tracks worse; that is allowed).
 
-Falls, joint-limit hits and growing oscillation count absolutely. Torque saturation and mid-swing toe contacts
-already happen at the default gains (the trunk's weight saturates a stance hip now and then; a toe brushes the
-ground late in its swing), so those two count as events where their share of the ticks exceeds the default gains'
-share for the same gait and seed by more than `RATE_MARGIN`: a gain setting must not make them worse.
+Falls, joint-limit hits and growing oscillation count absolutely, over the whole run. Torque saturation and
+mid-swing toe contact are counted after the standing start's first gait cycle (`SETTLE`, 1 s): the settling from
+the standing start saturates the motors at any gains, the trot after it need not. They count as events where their
+share of those ticks exceeds the default gains' share for the same gait and seed by more than `RATE_MARGIN`: a gain
+setting must not make them worse. (At the defaults, 8 s, seed 0, the shares after the first cycle are 0 % and 2.1 %
+on the nominal gait, 0.5 % and 0 % on the tuned one; the box's centre drags a toe on 34 % of its mid-swing ticks at
+any gains, which is its gait's doing.)
 
 Two sweeps. **One gain at a time**: each gain over `--points` log-spaced values from `WIDE_LOWER` to `WIDE_UPPER`
 (a decade either side of the default), the other three at the defaults, every gait and seed: a gain's edge is the
@@ -57,6 +60,9 @@ LIMIT_MARGIN = 1e-3  # rad
 SWING_MIDDLE = (0.2, 0.8)  # of T_sw
 GROWTH = 2.0
 RATE_MARGIN = 0.01  # of the ticks
+#: Torque saturation and mid-swing contact are counted after the standing start's first gait cycle (T_step = 1 s, as
+#: `laelaps_dmc.gait`'s window): the settling from the standing start saturates the motors at any gains.
+SETTLE = 1.0  # s
 TUNED_GAIT = os.path.join(os.path.dirname(HERE), "agents", "tuned_gait", "gait.json")
 EVENTS = ("fall", "joint_limit", "torque_limit", "swing_contact", "growing_oscillation")
 
@@ -85,18 +91,21 @@ class Observer:
         self.planner, self.pv = task.planner, task.pv_timestep
         self.x0, self.y0, self.a = gait.reshape(4, 3).T
         self.tick = 0
+        self.steady_ticks = 0
         self.events = {e: 0 for e in EVENTS}
         self.tau_prev, self.chatter, self.sq_err = None, [], []
 
     def __call__(self, physics):
         t = self.tick * self.pv
         self.tick += 1
+        steady = t >= SETTLE
+        self.steady_ticks += int(steady)
         q = np.array(self.joints.qpos).ravel()
         lo, hi = self.ranges[:, 0], self.ranges[:, 1]
         if np.any((q <= lo + LIMIT_MARGIN) | (q >= hi - LIMIT_MARGIN)):
             self.events["joint_limit"] += 1
         tau = np.array(self.act.ctrl).ravel()
-        if np.any(np.abs(tau) >= self.limit - 1e-9):
+        if steady and np.any(np.abs(tau) >= self.limit - 1e-9):
             self.events["torque_limit"] += 1
         if self.tau_prev is not None:
             self.chatter.append(float(np.mean(np.abs(tau - self.tau_prev) / self.limit)))
@@ -106,7 +115,7 @@ class Observer:
         q_des = np.empty(8)
         q_des[0::2], q_des[1::2] = q_hip, q_arm
         self.sq_err.append(float(np.mean((q - q_des) ** 2)))
-        if np.any(swing):
+        if steady and np.any(swing):
             n = physics.data.ncon
             touching = set(physics.data.contact.geom1[:n]) | set(physics.data.contact.geom2[:n])
             middle = self._mid_swing(t)
@@ -127,7 +136,7 @@ class Observer:
         growing = bool(thirds[1] > 0 and thirds[2] > GROWTH * thirds[1])
         self.events["growing_oscillation"] = int(growing)
         self.events["fall"] = int(bool(self.task.metrics["fallen"]))
-        ticks = max(1, self.tick)
+        ticks = max(1, self.steady_ticks)
         return {"fall": self.events["fall"], "joint_limit": int(self.events["joint_limit"] > 0),
                 "growing_oscillation": self.events["growing_oscillation"],
                 "torque_limit_share": self.events["torque_limit"] / ticks,

@@ -20,3 +20,12 @@ def test_events_are_counted_against_the_default_gains():
     assert soft["rms_tracking_error"] > 3 * base["rms_tracking_error"]
     stiff = gain_box.run(np.array([20000.0, 40.0, 20000.0, 60.0]), gait, seed=0, seconds=3.0)
     assert "torque_limit" in gain_box.failed(stiff, base) and stiff["torque_limit_share"] > 0.3
+
+
+def test_the_standing_start_saturates_the_motors_and_the_trot_after_it_does_not(monkeypatch):
+    gait = gain_box.gaits()["nominal"]
+    steady = gain_box.run(gain_box.DEFAULT, gait, seed=0, seconds=3.0)
+    assert steady["torque_limit_share"] == 0.0  # counted from t = SETTLE: the trot at the default gains
+    monkeypatch.setattr(gain_box, "SETTLE", 0.0)
+    whole = gain_box.run(gain_box.DEFAULT, gait, seed=0, seconds=3.0)
+    assert whole["torque_limit_share"] > 0.01  # the settling from the standing start hits the limits
