@@ -154,7 +154,8 @@ def test_energy_and_every_reward_variant_equal_the_numpy_ones():
         record = rewards.StepRecord(e_act=rng.uniform(0, 200), e_el=rng.uniform(0, 100),
                                     joint_accel_integral=rng.uniform(0, 3e4), dx=rng.normal(0, 0.2),
                                     abs_y_prev=abs(rng.normal(0, 0.1)), abs_y_now=abs(rng.normal(0, 0.1)),
-                                    dx_ep=rng.normal(0.5, 1.0), failed=bool(rng.integers(0, 2)))
+                                    dx_ep=rng.normal(0.5, 1.0), failed=bool(rng.integers(0, 2)),
+                                    weight=rng.uniform(300, 500))
         jax_record = lmjx.Record(**{k: jnp.asarray(getattr(record, k)) for k in lmjx.Record._fields})
         for index, name in enumerate(lmjx.JAX_REWARD_NAMES):
             reward, channels = rewards.get(name)(record, weights)

@@ -56,7 +56,8 @@ def test_torchrl_specs(task):
 
 
 def test_new_tasks_are_listed_apart_from_the_papers():
-    assert set(suite.EXTRA_TASKS) == {("laelaps", t) for t in ("treadmill_trot_energy", "terrain_trot_energy", *NEW_TASKS)}
+    assert set(suite.EXTRA_TASKS) == {("laelaps", t) for t in ("treadmill_trot_energy", "terrain_trot_energy",
+                                                               "trot_cot", "trot_cot_gains", *NEW_TASKS)}
     assert not set(suite.EXTRA_TASKS) & set(suite.BENCHMARKING)
     assert set(suite.EXTRA_TASKS) <= set(suite.ALL_TASKS)
     assert set(NEW_TASKS) <= set(suite.TASKS_BY_DOMAIN["laelaps"])
@@ -284,3 +285,21 @@ def test_a_renderer_sees_each_episodes_terrain():
     fresh.reset()  # the same second terrain, rendered by a context created after it
     np.testing.assert_array_equal(after, fresh.physics.render(60, 80, camera_id="top_camera"))
     assert not np.array_equal(before, after)
+
+
+@pytest.mark.parametrize("task_kwargs", [{}, {"randomize_mass": 0.1}])
+def test_the_cot_reward_sums_to_the_episodes_cost_of_transport(task_kwargs):
+    """trot_cot: over an episode the energy channel sums to -w_cot CoT d, with the meter's own CoT and distance (and
+    the episode's randomised mass), and the task is trot_energy's physics."""
+    kwargs = {"random": 3, "time_limit": 4.0, **task_kwargs}
+    env = suite.load("laelaps", "trot_cot", task_kwargs=kwargs)
+    twin = suite.load("laelaps", "trot_energy", task_kwargs=kwargs)
+    ts, tw = env.reset(), twin.reset()
+    energy = 0.0
+    while not ts.last():
+        ts, tw = env.step(env.task.nominal_action), twin.step(twin.task.nominal_action)
+        energy += env.task.metrics["reward_energy"]
+    m = env.task.metrics
+    assert m["distance"] > 1.0 and m["distance"] == twin.task.metrics["distance"]
+    w_cot = env.task.config.weights.w_cot
+    assert energy == pytest.approx(-w_cot * m["cost_of_transport"] * m["distance"], rel=1e-9)

@@ -9,7 +9,7 @@ from laelaps_dmc.env.rewards import RewardWeights, StepRecord
 
 W = RewardWeights()  # the paper's weights: w_x 35, w_y 15, w_en 3e-4; w_acc 2.5e-7; eps 0.05
 STEP = StepRecord(e_act=40.0, e_el=20.0, joint_accel_integral=2.0e6, dx=0.1, abs_y_prev=0.02, abs_y_now=0.03,
-                  dx_ep=0.45)
+                  dx_ep=0.45, weight=400.0)
 
 
 def test_energy_total_is_equation_9():
@@ -53,7 +53,7 @@ def test_a_failed_step_earns_no_progress():
 
 
 def test_registry_names_and_channels():
-    assert set(rewards.REWARDS) == {"energy_total", "energy_mechanical", "progress", "joint_accel"}
+    assert set(rewards.REWARDS) == {"energy_total", "energy_mechanical", "progress", "joint_accel", "energy_cot"}
     assert rewards.channels("energy_total") == ("x", "y", "energy")
     assert rewards.channels("joint_accel") == ("x", "y", "joint_accel")
     with pytest.raises(ValueError, match="unknown reward 'none'; valid rewards: .*energy_total"):
@@ -64,3 +64,15 @@ def test_registry_names_and_channels():
 def test_bad_weights_are_refused(field, value):
     with pytest.raises(ValueError, match=field):
         RewardWeights(**{field: value})
+
+
+def test_energy_cot_prices_a_joule_the_same_at_every_step_and_needs_the_weight():
+    early, late = dataclasses.replace(STEP, dx_ep=0.0), dataclasses.replace(STEP, dx_ep=3.9)
+    assert rewards.energy_cot(early, W)[1]["energy"] == rewards.energy_cot(late, W)[1]["energy"] == \
+        pytest.approx(-17.5 * 60.0 / 400.0)
+    # eq. (7) prices the first step's joule (dx_ep + eps) / eps = 79 times the last one's
+    ratio = rewards.energy_total(early, W)[1]["energy"] / rewards.energy_total(late, W)[1]["energy"]
+    assert ratio == pytest.approx((3.9 + 0.05) / 0.05)
+    with pytest.raises(ValueError, match="weight"):
+        rewards.energy_cot(dataclasses.replace(STEP, weight=0.0), W)  # no m g in the record
+    assert rewards.energy_cot(StepRecord(), W)[1]["energy"] == 0.0  # no energy, no weight needed

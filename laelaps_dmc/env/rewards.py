@@ -13,6 +13,12 @@ and differ in the third term:
     progress          none                                             eq. (8) alone: the no-energy baseline
     joint_accel       rew_acc = -w_acc int sum_i qddot_i^2 dt          the joint-acceleration penalty of the
                                                                        paper's refs [3], [8] (docs/sources.md)
+    energy_cot        rew_en = -w_cot E_tot / (m g)                    beyond the paper: the step's energy priced
+                                                                       as the CoT does (trot_cot, trot_cot_gains)
+eq. (7) prices a joule by 1 / dx_ep, so the energy of the first steps, before the robot has moved, costs up to
+dx_ep / eps = 80 times that of the last, and the episode's energy term is no function of its CoT. `energy_cot` sums
+instead to -w_cot E_tot / (m g) over an episode: on an episode that covers distance d the return of the forward and
+energy terms is w_x d - w_cot CoT d, linear in the CoT (with w_cot = w_x / 2, positive while CoT < 2).
 A step that ends in a fall (or off the track) earns no progress reward: a robot thrown off a treadmill would
 otherwise collect the belt's travel.
 
@@ -38,6 +44,7 @@ class StepRecord:
       abs_y_prev, abs_y_now: |y| of the trunk at the step's start and end [m].
       dx_ep: net forward progress since the episode start, x_now - x_start [m].
       failed: the step ends in a fall or off the track.
+      weight: the robot's weight m g [N] (the CoT's denominator per metre); 0 where no variant needs it.
     """
 
     e_act: float = 0.0
@@ -48,6 +55,7 @@ class StepRecord:
     abs_y_now: float = 0.0
     dx_ep: float = 0.0
     failed: bool = False
+    weight: float = 0.0
 
     @property
     def e_tot(self) -> float:
@@ -65,6 +73,8 @@ class RewardWeights:
       w_en: weight of the energy term [m/J] (paper: 3e-4).
       w_acc: weight of the joint-acceleration penalty [s^3/rad^2] (2.5e-7, docs/sources.md).
       eps: keeps the energy term finite before the robot has moved, eps of eq. (7) [m] (0.05).
+      w_cot: weight of `energy_cot`'s energy term [1/m] (17.5 = w_x / 2: beyond the paper, chosen so that a step's
+        reward stays positive for a gait below CoT 2 and the 4 m episode's return is 35 (4 - 2 CoT)).
     """
 
     w_x: float = 35.0
@@ -72,6 +82,7 @@ class RewardWeights:
     w_en: float = 3e-4
     w_acc: float = 2.5e-7
     eps: float = 0.05
+    w_cot: float = 17.5
 
     def __post_init__(self):
         for field in dataclasses.fields(self):
@@ -94,6 +105,15 @@ def progress_terms(step: StepRecord, w: RewardWeights) -> Dict[str, float]:
 def energy_per_distance(energy: float, step: StepRecord, w: RewardWeights) -> float:
     """Eq. (7): rew_en = -w_en E / (max(dx_ep, 0) + eps)."""
     return -w.w_en * energy / (max(step.dx_ep, 0.0) + w.eps)
+
+
+def energy_per_weight(energy: float, step: StepRecord, w: RewardWeights) -> float:
+    """rew_en = -w_cot E / (m g): the step's energy as the distance it would lift the robot [m], weighted."""
+    if energy == 0.0:
+        return 0.0
+    if not step.weight > 0:
+        raise ValueError(f"energy_cot needs the robot's weight m g > 0 N in the step record, got {step.weight!r}")
+    return -w.w_cot * energy / step.weight
 
 
 def _total(channels: Dict[str, float]) -> Tuple[float, Dict[str, float]]:
@@ -120,12 +140,18 @@ def joint_accel(step: StepRecord, w: RewardWeights):
     return _total({**progress_terms(step, w), "joint_accel": -w.w_acc * step.joint_accel_integral})
 
 
+def energy_cot(step: StepRecord, w: RewardWeights):
+    """Eq. (8) plus the step's energy priced as the CoT prices it, -w_cot E_tot / (m g) (beyond the paper)."""
+    return _total({**progress_terms(step, w), "energy": energy_per_weight(step.e_tot, step, w)})
+
+
 #: Reward variants by name.
 REWARDS: Dict[str, RewardFn] = {
     "energy_total": energy_total,
     "energy_mechanical": energy_mechanical,
     "progress": progress,
     "joint_accel": joint_accel,
+    "energy_cot": energy_cot,
 }
 
 

@@ -9,8 +9,8 @@ Tasks of the domain "laelaps" (paper section 4 compares the first four, `BENCHMA
   * trot_mech_energy      - the energy term with the mechanical actuation energy E_act only ("similar approaches");
   * trot_joint_accel      - a joint-acceleration penalty in place of the energy term (the paper's refs [3], [8]);
   * treadmill_trot_energy - trot_energy on the Treadmill arena, distances relative to the belt surface.
-Beyond the paper's comparison (`EXTRA_TASKS`: the treadmill and these three), each with trot_energy's reward and
-observations:
+Beyond the paper's comparison (`EXTRA_TASKS`: the treadmill and these), with trot_energy's observations and
+(but the last two) its reward:
   * trot_energy_gains     - the action also sets the PV gains: (Kp, Kv) of the hips and of the knees, 16 numbers
                             (the paper's future work; `tasks.GainTrot`);
   * slope_trot_energy     - on an incline of `slope` degrees (default 6, positive uphill), progress and CoT along it
@@ -19,7 +19,10 @@ observations:
                             from the episode's random state (`arenas.RoughFloor`);
   * terrain_trot_energy   - a slope, bumps or pushes drawn per episode at a curriculum level that rises with the
                             goals reached, with domain randomisation (`terrain.Terrain`, `terrain.TerrainTrot`;
-                            task arguments `terrain_start_level`, `terrain_step`, `terrain_max_slope`, ...).
+                            task arguments `terrain_start_level`, `terrain_step`, `terrain_max_slope`, ...);
+  * trot_cot, trot_cot_gains - trot_energy and trot_energy_gains with the `energy_cot` reward: each step's energy
+                            priced as the CoT prices it, -w_cot E_tot / (m g), so that an episode's return is linear
+                            in its CoT (`laelaps_dmc.env.rewards`).
 As in dm_control.suite, `ALL_TASKS` is every task, `BENCHMARKING + EXTRA_TASKS` (each task in exactly one of them).
 """
 
@@ -51,6 +54,8 @@ _TASKS = {
     "slope_trot_energy": _Entry("energy_total", Slope, SlopeTrot),
     "rough_trot_energy": _Entry("energy_total", RoughFloor, Trot),
     "terrain_trot_energy": _Entry("energy_total", Terrain, TerrainTrot),
+    "trot_cot": _Entry("energy_cot", Floor, Trot),
+    "trot_cot_gains": _Entry("energy_cot", Floor, GainTrot),
 }
 #: Task arguments of the terrain curriculum -> `TerrainCurriculum` fields.
 _CURRICULUM_KWARGS = {"terrain_start_level": "start_level", "terrain_step": "step", "terrain_max_slope": "max_slope",

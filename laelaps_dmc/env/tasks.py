@@ -348,7 +348,8 @@ class Trot(composer.Task):
         self._reached_goal = bool(dx_ep >= self._config.goal_distance)
         step = rewards.StepRecord(e_act=energy.mechanical, e_el=energy.electrical,
                                   joint_accel_integral=energy.joint_accel_integral, dx=x - self._x_prev,
-                                  abs_y_prev=abs(self._y_prev), abs_y_now=abs(y), dx_ep=dx_ep, failed=self._failed)
+                                  abs_y_prev=abs(self._y_prev), abs_y_now=abs(y), dx_ep=dx_ep, failed=self._failed,
+                                  weight=self._mass * energy_lib.GRAVITY)
         self._reward, channels = self._reward_fn(step, self._config.weights)
         self._metrics = types.MappingProxyType(self._step_metrics(physics, step, energy, channels, y))
 

@@ -27,6 +27,7 @@ class Record(NamedTuple):
     abs_y_now: Any
     dx_ep: Any
     failed: Any
+    weight: Any
 
     @property
     def e_tot(self):
@@ -54,6 +55,7 @@ JAX_REWARDS = {
     "progress": lambda r, w: _total(_progress_terms(r, w)),
     "joint_accel": lambda r, w: _total({**_progress_terms(r, w),
                                         "joint_accel": -w["w_acc"] * r.joint_accel_integral}),
+    "energy_cot": lambda r, w: _total({**_progress_terms(r, w), "energy": -w["w_cot"] * r.e_tot / r.weight}),
 }
 #: Every channel of every variant (a variant leaves the others at 0).
 ALL_CHANNELS = tuple(dict.fromkeys(c for name in JAX_REWARD_NAMES for c in rewards.channels(name)))

@@ -110,7 +110,7 @@ def step_one(model, params: Params, static: Static, state: State, action):
     tick_count = state.tick_count + static.ticks_per_step
     steps = state.steps + 1
     record = Record(e_act=e_act, e_el=e_el, joint_accel_integral=jai, dx=x - x_prev, abs_y_prev=jnp.abs(y_prev),
-                    abs_y_now=jnp.abs(y), dx_ep=dx_ep, failed=failed)
+                    abs_y_now=jnp.abs(y), dx_ep=dx_ep, failed=failed, weight=params.mass * GRAVITY)
     reward, channels = reward_by_index(params.reward_index, record, params.weights)
     max_abs_yaw = jnp.maximum(state.max_abs_yaw, jnp.abs(yaw))
     ep_mech, ep_el = state.episode_mechanical + e_act, state.episode_electrical + e_el
