@@ -2,6 +2,7 @@
 # Does a learner started at the tuned gait-plus-gains (agents/tuned_gait_gains/gait.json) beat it? (issue 27, item 3)
 #
 #   nohup taskset -c 0 bash benchmarks/gains_learner.sh $HOME/gains > $HOME/gains_learner.log 2>&1 &
+#   TASK=trot_cot_gains nohup taskset -c 1 bash benchmarks/gains_learner.sh $HOME/gains > $HOME/cot_gains.log 2>&1 &
 #
 # trot_energy_gains (the 16-number action: eq. (10)'s gait per leg, then Kp, Kv of the hips and of the knees) with
 # the sample_efficient preset's start (the untrained actor acts the prior and explores near it, 2000 critic-only
@@ -9,19 +10,21 @@
 # (prior_weight 0.4), the lowest-CoT evaluation that reached every goal kept (--keep_best cost_of_transport) and scored
 # on the 10 unseen episodes (seeds 100-109; sweep --final_policy best). The held trot_energy agent's protocol
 # (benchmarks/prior_weight.sh) on the gains task: 3 seeds x 12000 steps, ~25 min each on one core; `taskset -c 0`
-# makes Ray see one core, so the trials run one after another. Resumable: run it again with the same DIR.
+# makes Ray see one core, so the trials run one after another. TASK=trot_cot_gains runs the same learner on the
+# reward that prices the CoT (BUILD_NOTES, "A reward that prices the CoT"). Resumable: run it again with the same DIR.
 set -uo pipefail
 DIR=${1:?usage: bash benchmarks/gains_learner.sh DIR  (outside the work tree)}
 STEPS=${STEPS:-12000}
 SEEDS=${SEEDS:-0,1,2}
+TASK=${TASK:-trot_energy_gains}
 cd "$(dirname "$0")/.."
 PRIOR="$PWD/agents/tuned_gait_gains/gait.json"
 RUN="{\"eval_every\": 1000, \"eval_episodes\": 5, \"keep_best\": \"cost_of_transport\", \"prior_weight\": 0.4, \"action_prior\": \"$PRIOR\"}"
 export MUJOCO_GL=${MUJOCO_GL:-egl}
-D="$DIR/trot_energy_gains_held"
+D="$DIR/${TASK}_held"
 if [ -f "$D/sweep.json" ]; then
   python -m laelaps_dmc.sweep --logdir "$D" --resume
 else
-  python -m laelaps_dmc.sweep --logdir "$D" --tasks trot_energy_gains --seeds "$SEEDS" \
+  python -m laelaps_dmc.sweep --logdir "$D" --tasks "$TASK" --seeds "$SEEDS" \
       --preset sample_efficient --total_steps "$STEPS" --run_kwargs "$RUN" --final_policy best
 fi
