@@ -24,7 +24,7 @@ from laelaps_dmc.sweeps import state
 def uses_w_en(task: str) -> bool:
     """Whether the task's reward has the energy term that w_en weights (probed on one step record)."""
     reward = rewards.get(suite.task_config(task).reward)
-    step = rewards.StepRecord(e_act=1.0, e_el=1.0, dx=0.1, dx_ep=1.0)
+    step = rewards.StepRecord(e_act=1.0, e_el=1.0, dx=0.1, dx_ep=1.0, weight=400.0)
     return reward(step, rewards.RewardWeights(w_en=0.0))[0] != reward(step, rewards.RewardWeights(w_en=1.0))[0]
 
 
