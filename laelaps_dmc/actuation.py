@@ -159,7 +159,7 @@ def run_episode(task: str, policy_spec, seed: int, task_kwargs: Optional[dict] =
     env.add_tick_callback(observer)
     episode_return, steps = 0.0, 0
     while not ts.last():
-        ts = env.step(policy(ts))
+        ts = env.step(policy(ts.observation))
         episode_return += float(ts.reward)
         steps += 1
     record = metrics.episode_record(env.task.metrics, episode_return, steps)

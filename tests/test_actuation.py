@@ -87,3 +87,12 @@ def test_the_report_writes_its_table_json_and_plot(tmp_path):
     assert report["summary"]["kp_hip_max"]["mean"] == 2000.0  # trot_energy: the fixed default gains
     assert "python -m laelaps_dmc.actuation" in (out / "actuation.md").read_text()
     assert (out / "actuation.png").stat().st_size > 10_000
+
+
+def test_a_learned_policy_file_runs_through_the_observer():
+    """A policy.pt reads the observation (a constant ignores it): the shipped trot_energy agent on its task."""
+    import os
+    shipped = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "agents", "trot_energy",
+                           "policy.pt")
+    summary, arrays, _ = actuation.run_episode("trot_energy", shipped, seed=0, task_kwargs=SHORT)
+    assert arrays["tau"].shape[0] == 1000 and summary["kp_hip_max"] == 2000.0
