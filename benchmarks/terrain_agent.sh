@@ -1,0 +1,27 @@
+#!/usr/bin/env bash
+# The robust agent of issue 26: SAC on terrain_trot_energy (slopes, bumps, pushes drawn per episode at a curriculum
+# level that rises with the goals reached, domain randomisation scaled with the level), IMU noise at legged_gym's
+# training scales, the critic reading the privileged state and the actor the IMU history only.
+#
+#   PATH=$HOME/venv/bin:$PATH nohup taskset -c 1 bash benchmarks/terrain_agent.sh $HOME/terrain > $HOME/terrain.log 2>&1 &
+#
+# Each seed is one `python -m laelaps_dmc.train` run, started at the tuned gait (--preset sample_efficient) with a
+# weaker hold on it than on flat ground (prior_weight 0.1: the feedback a slope or a push needs is a departure
+# from the constant gait), STEPS agent steps, its evaluations at the curriculum's top level (the benchmark's
+# hardest conditions; training/build.TERRAIN_EVALUATION) keeping the best-return actor. Seeds run one after
+# another; a killed run resumes from its checkpoint when the script is started again with the same DIR, at its
+# stored curriculum level (a finished run's resume ends at once). Estimate: ~3 agent steps/s on one loaded core, 60000 steps ~5.5 h per seed.
+set -uo pipefail
+DIR=${1:?usage: bash benchmarks/terrain_agent.sh DIR  (outside the work tree)}
+STEPS=${STEPS:-60000}
+SEEDS=${SEEDS:-0 1 2}
+cd "$(dirname "$0")/.."
+export MUJOCO_GL=${MUJOCO_GL:-egl}
+for seed in $SEEDS; do
+  D="$DIR/terrain_seed$seed"
+  RESUME=""
+  [ -f "$D/checkpoint.pt" ] && RESUME="--resume"
+  python -m laelaps_dmc.train --task terrain_trot_energy --seed "$seed" --logdir "$D" --total_steps "$STEPS" \
+      --task_kwargs '{"privileged_state": true, "imu_noise": 1.0}' --preset sample_efficient --prior_weight 0.1 \
+      --keep_best return --eval_every 2000 --eval_episodes 5 --torch_threads 1 --noprogress $RESUME
+done
