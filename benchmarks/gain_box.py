@@ -48,6 +48,7 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.dirname(HERE))
 
 from laelaps_dmc import suite  # noqa: E402
+from laelaps_dmc.actuation import STEADY_AFTER  # noqa: E402
 from laelaps_dmc.control import kinematics  # noqa: E402
 from laelaps_dmc.control.controller import GAIN_LOWER, GAIN_NAMES, GAIN_UPPER  # noqa: E402
 
@@ -60,9 +61,9 @@ LIMIT_MARGIN = 1e-3  # rad
 SWING_MIDDLE = (0.2, 0.8)  # of T_sw
 GROWTH = 2.0
 RATE_MARGIN = 0.01  # of the ticks
-#: Torque saturation and mid-swing contact are counted after the standing start's first gait cycle (T_step = 1 s, as
-#: `laelaps_dmc.gait`'s window): the settling from the standing start saturates the motors at any gains.
-SETTLE = 1.0  # s
+#: Torque saturation and mid-swing contact are counted after the standing start's first gait cycle (the actuation
+#: report's window): the settling from the standing start saturates the motors at any gains.
+SETTLE = STEADY_AFTER  # s
 TUNED_GAIT = os.path.join(os.path.dirname(HERE), "agents", "tuned_gait", "gait.json")
 EVENTS = ("fall", "joint_limit", "torque_limit", "swing_contact", "growing_oscillation")
 
