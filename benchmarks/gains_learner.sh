@@ -11,20 +11,28 @@
 # on the 10 unseen episodes (seeds 100-109; sweep --final_policy best). The held trot_energy agent's protocol
 # (benchmarks/prior_weight.sh) on the gains task: 3 seeds x 12000 steps, ~25 min each on one core; `taskset -c 0`
 # makes Ray see one core, so the trials run one after another. TASK=trot_cot_gains runs the same learner on the
-# reward that prices the CoT (BUILD_NOTES, "A reward that prices the CoT"). Resumable: run it again with the same DIR.
+# reward that prices the CoT (BUILD_NOTES, "A reward that prices the CoT"). BLEND=0.1 lets each new action take over
+# from the last along 0.1 s (task argument action_blend: continuous set-points at the step changes) and names the
+# sweep ${TASK}_blend0.1_held. Resumable: run it again with the same DIR and settings.
 set -uo pipefail
 DIR=${1:?usage: bash benchmarks/gains_learner.sh DIR  (outside the work tree)}
 STEPS=${STEPS:-12000}
 SEEDS=${SEEDS:-0,1,2}
 TASK=${TASK:-trot_energy_gains}
+BLEND=${BLEND:-0}
 cd "$(dirname "$0")/.."
 PRIOR="$PWD/agents/tuned_gait_gains/gait.json"
 RUN="{\"eval_every\": 1000, \"eval_episodes\": 5, \"keep_best\": \"cost_of_transport\", \"prior_weight\": 0.4, \"action_prior\": \"$PRIOR\"}"
 export MUJOCO_GL=${MUJOCO_GL:-egl}
 D="$DIR/${TASK}_held"
+TASK_KWARGS="{}"
+if [ "$BLEND" != "0" ]; then
+  D="$DIR/${TASK}_blend${BLEND}_held"
+  TASK_KWARGS="{\"action_blend\": $BLEND}"
+fi
 if [ -f "$D/sweep.json" ]; then
   python -m laelaps_dmc.sweep --logdir "$D" --resume
 else
-  python -m laelaps_dmc.sweep --logdir "$D" --tasks "$TASK" --seeds "$SEEDS" \
+  python -m laelaps_dmc.sweep --logdir "$D" --tasks "$TASK" --seeds "$SEEDS" --task_kwargs "$TASK_KWARGS" \
       --preset sample_efficient --total_steps "$STEPS" --run_kwargs "$RUN" --final_policy best
 fi

@@ -11,7 +11,8 @@ LIMIT = np.array([70.21, 109.76] * 4)
 
 def _controller(**kwargs):
     return controller.TrotController(TrotPlanner(), kwargs.pop("kp", (2000.0, 2000.0)), kwargs.pop("kv", (40.0, 60.0)),
-                                     LIMIT, pv_timestep=0.002, ticks_per_step=250)
+                                     LIMIT, pv_timestep=0.002, ticks_per_step=250,
+                                     blend_ticks=kwargs.pop("blend_ticks", 0))
 
 
 def test_pv_law_on_known_numbers():
@@ -68,3 +69,55 @@ def test_action_validation_names_bad_entries_and_clips():
 def test_bad_gains_are_refused():
     with pytest.raises(ValueError, match="PV gains"):
         _controller(kp=(0.0, 2000.0))
+
+
+def _tick_jumps(ctl, actions):
+    """|q_des| change [rad] from one tick to the next over consecutive steps of `actions`: (largest, largest
+    across the step change from tick 249 to tick 250)."""
+    jumps = np.abs(np.diff(np.concatenate([ctl.plan(250 * k, a).q_des for k, a in enumerate(actions)]), axis=0))
+    return float(jumps.max()), float(jumps[249].max())
+
+
+def test_a_blend_keeps_the_set_points_continuous_across_a_step_change():
+    # Two different gaits back to back: at once, the targets jump by the gaits' difference at the step change;
+    # blended over 50 ticks (0.1 s), the step change is a tick of the gait's own motion, and the largest tick is
+    # the smoothstep's peak rate, 1.5 / 50 of the difference, on top of that motion.
+    actions = [np.tile([0.02, -0.50, 0.05], 4), np.tile([-0.04, -0.56, 0.08], 4)]
+    at_once, at_once_change = _tick_jumps(_controller(), actions)
+    blended, blended_change = _tick_jumps(_controller(blend_ticks=50), actions)
+    own_motion, _ = _tick_jumps(_controller(), [actions[1], actions[1]])
+    assert at_once_change == at_once > 50 * own_motion
+    assert blended_change <= own_motion
+    assert blended <= 1.5 / 50 * at_once + own_motion
+    # The blend ends at the new gait: from tick 50 on the targets are the unblended ones.
+    ctl, plain = _controller(blend_ticks=50), _controller()
+    ctl.plan(0, actions[0])
+    np.testing.assert_allclose(ctl.plan(250, actions[1]).q_des[50:], plain.plan(250, actions[1]).q_des[50:],
+                               atol=1e-12)
+    # The velocity targets are the blended positions' derivative (finite differences over the blend).
+    ctl.reset()
+    ctl.plan(0, actions[0])
+    blend = ctl.plan(250, actions[1])
+    fd = (blend.q_des[2:50] - blend.q_des[1:49]) / 0.002
+    np.testing.assert_allclose(0.5 * (blend.qdot_des[1:49] + blend.qdot_des[2:50]), fd, atol=0.05)
+
+
+def test_a_blend_moves_the_gains_and_leaves_a_constant_action_alone():
+    action = np.tile([0.0, -0.52, 0.06], 4)
+    ctl = _controller(blend_ticks=50)
+    ctl.plan(0, action)
+    ctl.set_gains((1000.0, 600.0), (70.0, 75.0))
+    targets = ctl.plan(250, action)
+    assert targets.kp[0, 0] == 2000.0 and targets.kp[-1, 0] == 1000.0 and targets.kv[-1, 1] == 75.0
+    assert np.all(np.diff(targets.kp[:, 0]) <= 0)  # monotone from the old stiffness to the new
+    q, qdot = targets.q_des[25] - 0.001, targets.qdot_des[25]
+    np.testing.assert_allclose(ctl.torque(targets, 25, q, qdot)[0], targets.kp[25, 0] * 0.001)
+    # The same action and gains again: no blend at all, bit for bit the plain controller's targets.
+    again, plain = ctl.plan(500, action), _controller(kp=(1000.0, 600.0), kv=(70.0, 75.0)).plan(500, action)
+    assert again.kp is None
+    np.testing.assert_array_equal(again.q_des, plain.q_des)
+    # After a reset (an episode's start) the first action acts at once.
+    ctl.reset()
+    assert ctl.plan(0, np.tile([0.02, -0.50, 0.05], 4)).kp is None
+    with pytest.raises(ValueError, match="blend_ticks=300"):
+        _controller(blend_ticks=300)

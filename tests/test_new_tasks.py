@@ -111,6 +111,26 @@ def test_the_action_gains_drive_the_pv_law_and_the_metrics():
     assert env.task.metrics["step_kp_knee"] == 2000 and env.task.controller.kp[1] == 2000
 
 
+def test_a_blended_step_change_ramps_the_gains_and_keeps_a_constant_gait_exact():
+    # A constant action under action_blend is the unblended trajectory, bit for bit.
+    blended, plain = _env("trot_energy_gains", action_blend=0.1), _env("trot_energy_gains")
+    for _ in range(2):
+        blended.step(blended.task.nominal_action)
+        plain.step(plain.task.nominal_action)
+    np.testing.assert_array_equal(blended.physics.data.qpos, plain.physics.data.qpos)
+    # New gains: the first tick still uses the last step's, the 50th (0.1 s at 500 Hz) and later the new ones;
+    # the torques stay within the drives' limits.
+    action = blended.task.nominal_action
+    action[12:] = [1000.0, 70.0, 800.0, 70.0]
+    blended.step(action)
+    targets = blended.task._targets
+    np.testing.assert_allclose(targets.kp[0], controller.per_actuator((2000.0, 2000.0)))
+    np.testing.assert_allclose(targets.kp[50:], np.broadcast_to(controller.per_actuator((1000.0, 800.0)), (200, 8)))
+    assert np.all(np.diff(targets.kp[:51, 0]) < 0) and np.all(np.diff(targets.kv[:51, 0]) > 0)
+    tau, _ = blended.task.last_step_samples
+    assert np.abs(tau).max() > 0 and np.all(np.abs(tau) <= blended.task.controller.torque_limit + 1e-9)
+
+
 # --------------------------------------------------------------------------------------------------- slope
 
 
@@ -223,6 +243,8 @@ def test_rough_ground_fall_test_reads_the_local_height():
     ("trot_energy", {"randomize_mass": 1.5}, r"randomize_mass=1.5 must be a fraction in \[0, 0.9\]"),
     ("trot_energy", {"randomize_gains": -0.1}, r"randomize_gains=-0.1 must be a fraction"),
     ("trot_energy", {"randomize_masses": 0.1}, r"unknown task arguments \['randomize_masses'\].*randomize_mass"),
+    ("trot_energy_gains", {"action_blend": 0.7}, r"action_blend=0.7 must be a duration in \[0, control_timestep"),
+    ("trot_energy_gains", {"action_blend": 0.003}, r"action_blend=0.003 s must be a whole multiple of pv_timestep"),
 ])
 def test_bad_arguments_are_refused_with_the_value_and_the_range(task, kwargs, message):
     with pytest.raises(ValueError, match=message):

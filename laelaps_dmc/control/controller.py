@@ -103,11 +103,22 @@ class StepTargets:
       q_des: (n_ticks, 8) joint angle targets [rad].
       qdot_des: (n_ticks, 8) joint velocity targets [rad/s].
       ik_clipped: toe targets projected onto the workspace in this step (count over ticks and legs).
+      kp, kv: (n_ticks, 8) per-tick PV gains while a new action's gains take over from the last one's, or None
+        when the controller's gains hold for the whole step.
     """
 
     q_des: np.ndarray
     qdot_des: np.ndarray
     ik_clipped: int
+    kp: Optional[np.ndarray] = None
+    kv: Optional[np.ndarray] = None
+
+
+def smoothstep(u):
+    """3u^2 - 2u^3 on u clipped to [0, 1], and its derivative d/du: 0 at both ends, so a blend that follows it
+    starts and ends with the velocities of the curves it joins."""
+    u = np.clip(u, 0.0, 1.0)
+    return u * u * (3.0 - 2.0 * u), 6.0 * u * (1.0 - u)
 
 
 class TrotController:
@@ -119,16 +130,29 @@ class TrotController:
       torque_limit: (8,) actuator torque limits [N m] in actuator order.
       pv_timestep: period of the PV law [s] (2 ms).
       ticks_per_step: PV ticks per agent step (250).
+      blend_ticks: ticks over which a step's new action takes over from the last step's (0: at once). Over them
+        the toe targets are (1 - s) p_last(t) + s p_new(t), with s a smoothstep in time and p_last the last
+        action's half-ellipse continued into this step (their velocities with the ds/dt term), and the gains move
+        the same way; so the set-points stay continuous across the step change. `reset` starts an episode.
     """
 
-    def __init__(self, planner: TrotPlanner, kp, kv, torque_limit, pv_timestep: float, ticks_per_step: int):
+    def __init__(self, planner: TrotPlanner, kp, kv, torque_limit, pv_timestep: float, ticks_per_step: int,
+                 blend_ticks: int = 0):
         self.planner = planner
         self.set_gains(kp, kv)
         self.torque_limit = np.asarray(torque_limit, float)
         self._lower_limit = -self.torque_limit
         self.pv_timestep = float(pv_timestep)
         self.ticks_per_step = int(ticks_per_step)
+        if not 0 <= int(blend_ticks) <= self.ticks_per_step:
+            raise ValueError(f"blend_ticks={blend_ticks!r} must be in [0, ticks_per_step={self.ticks_per_step}]")
+        self.blend_ticks = int(blend_ticks)
         self._tau = np.zeros(8)
+        self.reset()
+
+    def reset(self) -> None:
+        """Forgets the last step: the next `plan` acts its action at once (an episode's start)."""
+        self._last = None  # (action (12,), kp (8,), kv (8,)) of the last planned step
 
     def set_gains(self, kp, kv) -> None:
         """Sets the PV stiffness [N m/rad] and damping [N m s/rad] from now on: (hip, knee) pairs, scalars or one
@@ -154,11 +178,27 @@ class TrotController:
     def plan(self, tick_count: int, action) -> StepTargets:
         """Joint targets for the `ticks_per_step` ticks starting at tick `tick_count` of the episode.
 
-        `action` is the validated (12,) action; planner time t = tick * pv_timestep [s].
+        `action` is the validated (12,) action; planner time t = tick * pv_timestep [s]. The gains to take over
+        are those set (`set_gains`) before this call.
         """
-        x0, y0, a = np.asarray(action, float).reshape(4, 3).T
+        action = np.asarray(action, float)
+        x0, y0, a = action.reshape(4, 3).T
         t = (tick_count + np.arange(self.ticks_per_step)) * self.pv_timestep
         tx, ty, txd, tyd, _ = self.planner.toe_targets(t, x0, y0, a)
+        last, self._last = self._last, (action.copy(), self.kp.copy(), self.kv.copy())
+        blend = self.blend_ticks > 0 and last is not None and not (
+            np.array_equal(last[0], action) and np.array_equal(last[1], self.kp) and np.array_equal(last[2], self.kv))
+        kp = kv = None
+        if blend:  # a constant action skips this, so its trajectory is bit-for-bit the unblended one
+            s, ds_du = smoothstep(np.arange(self.ticks_per_step) / self.blend_ticks)
+            s_dot = (ds_du / (self.blend_ticks * self.pv_timestep))[:, None]
+            s = s[:, None]
+            lx0, ly0, la = last[0].reshape(4, 3).T
+            ox, oy, oxd, oyd, _ = self.planner.toe_targets(t, lx0, ly0, la)
+            txd = (1 - s) * oxd + s * txd + s_dot * (tx - ox)
+            tyd = (1 - s) * oyd + s * tyd + s_dot * (ty - oy)
+            tx, ty = (1 - s) * ox + s * tx, (1 - s) * oy + s * ty
+            kp, kv = (1 - s) * last[1] + s * self.kp, (1 - s) * last[2] + s * self.kv
         q_hip, q_arm, clipped = kinematics.inverse(tx, ty)
         # A projected target moves radially: drop the radial part of its velocity so it cannot fight the projection.
         if clipped.any():
@@ -171,12 +211,12 @@ class TrotController:
         q_des, qdot_des = np.zeros((n, 8)), np.zeros((n, 8))
         q_des[:, 0::2], q_des[:, 1::2] = q_hip, q_arm
         qdot_des[:, 0::2], qdot_des[:, 1::2] = qd_hip, qd_arm
-        return StepTargets(q_des=q_des, qdot_des=qdot_des, ik_clipped=int(clipped.sum()))
+        return StepTargets(q_des=q_des, qdot_des=qdot_des, ik_clipped=int(clipped.sum()), kp=kp, kv=kv)
 
     def torque(self, targets: StepTargets, tick: int, q, qdot) -> np.ndarray:
         """The PV torque [N m] of tick `tick` of the step for measured q [rad], qdot [rad/s].
 
         Returns an internal buffer, overwritten by the next call: copy it to keep it.
         """
-        return pv_torque(targets.q_des[tick], targets.qdot_des[tick], q, qdot, self.kp, self.kv,
-                         self.torque_limit, out=self._tau, lower_limit=self._lower_limit)
+        kp, kv = (self.kp, self.kv) if targets.kp is None else (targets.kp[tick], targets.kv[tick])
+        return pv_torque(targets.q_des[tick], targets.qdot_des[tick], q, qdot, kp, kv, self.torque_limit, out=self._tau, lower_limit=self._lower_limit)

@@ -101,6 +101,12 @@ class TaskConfig:
     """The episode fails when the trunk is lower than this above the local ground [m]."""
     fall_angle: float = 0.6
     """The episode fails when |roll| or |pitch| (relative to the surface's incline) exceeds this [rad]."""
+    action_blend: float = 0.0
+    """How long a new action takes over from the last one at an agent step's start [s] (0: at once, the paper's).
+    Over it the toe targets and the PV gains move from the last action's to the new one's along a smoothstep, so
+    the set-points stay continuous: a jump of Delta q is a torque step Kp Delta q, which the drives' torque limit
+    clips (`laelaps_dmc.control.controller.TrotController`). A constant action is unaffected. A whole number of
+    PV periods, at most the agent step."""
     randomization: DomainRandomization = DomainRandomization()
     """Per-episode domain randomisation fractions (off by default); flat `randomize_*` keyword arguments in
     `from_kwargs` (`laelaps_dmc.env.randomization`)."""
@@ -141,6 +147,12 @@ class TaskConfig:
         object.__setattr__(self, "kp", _pair("kp", self.kp))
         object.__setattr__(self, "kv", _pair("kv", self.kv))
         object.__setattr__(self, "history", int(self.history))
+        if isinstance(self.action_blend, bool) or not isinstance(self.action_blend, (int, float)) \
+                or not math.isfinite(self.action_blend) or not 0.0 <= self.action_blend <= self.control_timestep:
+            raise ValueError(f"TaskConfig.action_blend={self.action_blend!r} must be a duration in [0, "
+                             f"control_timestep={self.control_timestep}] s (0: a new action acts at once)")
+        if self.action_blend:
+            _whole_ratio("action_blend", self.action_blend, "pv_timestep", self.pv_timestep)
         if self.observation_substeps % self.substeps_per_tick:
             raise ValueError(f"observation_period={self.observation_period} s must be a multiple of "
                              f"pv_timestep={self.pv_timestep} s so samples fall on control ticks")
@@ -158,6 +170,11 @@ class TaskConfig:
     def ticks_per_step(self) -> int:
         """PV ticks per agent step (250)."""
         return _whole_ratio("control_timestep", self.control_timestep, "pv_timestep", self.pv_timestep)
+
+    @property
+    def blend_ticks(self) -> int:
+        """PV ticks over which a new action takes over (`action_blend` / `pv_timestep`; 0: at once)."""
+        return int(round(self.action_blend / self.pv_timestep))
 
     @property
     def observation_substeps(self) -> int:

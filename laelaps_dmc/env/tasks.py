@@ -62,7 +62,7 @@ class Trot(composer.Task):
         per_actuator = lambda field: drivetrain.per_actuator(field, ACTUATOR_JOINT_TYPES)
         cfg = self._config
         self._controller = TrotController(cfg.gait, cfg.kp, cfg.kv, per_actuator("torque_limit"), cfg.pv_timestep,
-                                          cfg.ticks_per_step)
+                                          cfg.ticks_per_step, blend_ticks=cfg.blend_ticks)
         self._drivetrain_arrays = {k: per_actuator(k) for k in ("ratio", "torque_constant", "winding_resistance")}
         self._meter = self._make_meter(np.ones(8), np.ones(8))
         self._gain_factors = (np.ones(8), np.ones(8))  # domain randomisation's, per actuator
@@ -279,6 +279,7 @@ class Trot(composer.Task):
         physics.bind(self._home_joints).qvel = 0.0
         physics.bind(self._robot.actuators).ctrl = 0.0
         self._tick_count = 0
+        self._controller.reset()  # the first action acts at once (no last action to take over from)
         self._meter.reset()
         self._x_start = None  # set after the arena hooks ran (belt reset): see `_position`
         self._max_abs_yaw = abs(yaw)
@@ -314,9 +315,13 @@ class Trot(composer.Task):
             self._x_start, _ = self._position(physics)
             self._z_start = float(physics.bind(self._robot.trunk).xpos[2])
         self._x_prev, self._y_prev = self._position(physics)
+        self._apply_action_gains()
         self._targets = self._controller.plan(self._tick_count, self._action[:12])
         self._tick = 0
         self._substep = 0
+
+    def _apply_action_gains(self) -> None:
+        """Sets the PV gains the step's action carries before it is planned (none here; see `GainTrot`)."""
 
     def control_tick(self, physics):
         """One 500 Hz tick: the arena's tick hook, then the PV torque, held for the tick and sampled by the meter."""
@@ -402,7 +407,8 @@ class GainTrot(Trot):
     """`Trot` whose action also sets the PV gains (the paper's future work): eq. (10)'s 12 numbers, then (Kp, Kv)
     of the hips and (Kp, Kv) of the knees, 16 numbers within `controller.GAIN_ACTION_LOWER` / `_UPPER`.
 
-    The gains act from the step's first control tick to its last; each episode starts with `config.kp`, `config.kv`
+    The gains act from the step's first control tick to its last (or take over along `config.action_blend`,
+    with the step's toe targets); each episode starts with `config.kp`, `config.kv`
     (the metrics after a reset report them). The gains in use are the metrics `GAIN_METRICS`.
     """
 
@@ -429,8 +435,7 @@ class GainTrot(Trot):
         super().initialize_episode(physics, random_state)
         self._set_gains(self._config.kp, self._config.kv)  # the last episode's action set other gains
 
-    def before_step(self, physics, action, random_state):
-        super().before_step(physics, action, random_state)
+    def _apply_action_gains(self) -> None:
         self._commanded = self._action[12:].copy()
         kp_hip, kv_hip, kp_knee, kv_knee = self._commanded
         self._set_gains((kp_hip, kp_knee), (kv_hip, kv_knee))

@@ -147,7 +147,7 @@ def task_params(task_name: str, task_kwargs: Optional[Dict[str, Any]] = None, mo
         raise ValueError("the MJX backend does not run domain randomisation (randomize_* task arguments)")
     if config.step_progress:
         raise ValueError("the MJX backend does not add the step_progress observation")
-    for name, off in (("push", 0.0), ("imu_noise", 0.0), ("privileged_state", False)):
+    for name, off in (("push", 0.0), ("imu_noise", 0.0), ("privileged_state", False), ("action_blend", 0.0)):
         if getattr(config, name) != off:
             raise ValueError(f"the MJX backend does not run {name}={getattr(config, name)!r} (MuJoCo backend only)")
     if abs(config.physics_timestep - scene.timestep()) > 1e-12:
