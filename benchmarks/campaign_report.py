@@ -223,34 +223,49 @@ def group_label(row: Dict) -> str:
 
 # ----------------------------------------------------------------------------------------------------- shipping
 
-def ship(row: Dict, agents_dir: str, protocol: Dict = None) -> str:
-    """Copies one trial to agents/<task>/ with its evaluation, curve and README; returns the directory.
+def trial_task_kwargs(row: Dict) -> Dict:
+    """The task arguments the trial trained and was evaluated with (its config.json), e.g. {"action_blend": 0.1}."""
+    saved = checkpoints.read_json(os.path.join(row["trial_dir"], "config.json")) or {}
+    return dict(saved.get("task_kwargs") or {})
+
+
+def _task_kwargs_flag(task_kwargs: Dict) -> str:
+    return f" --task_kwargs '{json.dumps(task_kwargs)}'" if task_kwargs else ""
+
+
+def ship(row: Dict, agents_dir: str, protocol: Dict = None, name: Optional[str] = None) -> str:
+    """Copies one trial to agents/<name> (default: its task) with its evaluation, curve and README; returns the
+    directory.
 
     `protocol` ({"episodes", "replicates"}) re-evaluates the shipped actor with the published protocol's seeds and
-    perturbation (`evaluate.PUBLISHED`, by default its episode and replicate counts too), on the task's own settings;
-    None copies the trial's own evaluation (the sweep's protocol)."""
-    src, out = row["trial_dir"], os.path.join(agents_dir, row["task"])
+    perturbation (`evaluate.PUBLISHED`, by default its episode and replicate counts too), on the trial's task
+    settings (its task_kwargs); None copies the trial's own evaluation (the sweep's protocol)."""
+    name = name or row["task"]
+    src, out = row["trial_dir"], os.path.join(agents_dir, name)
+    task_kwargs = trial_task_kwargs(row)
     os.makedirs(out, exist_ok=True)
     # The actor the final evaluation scored: policy.pt, or best_policy.pt under `sweep --final_policy best`.
     shutil.copy2(os.path.join(src, row.get("policy") or "policy.pt"), os.path.join(out, "policy.pt"))
     for name in ("config.json", "metrics.csv"):
         shutil.copy2(os.path.join(src, name), os.path.join(out, name))
-    plot_training.plot(out, os.path.join(out, "learning_curve.png"), title=f"{row['task']}, {row['trial']}")
+    plot_training.plot(out, os.path.join(out, "learning_curve.png"), title=f"{name}, {row['trial']}")
     with open(os.path.join(src, sweep.EVALUATION_FILE)) as f:
         data = json.load(f)
     if protocol is None:
         report = data["evaluation"]
         seeds = report["seeds"]
-        command = (f"python -m laelaps_dmc.evaluate --task {row['task']} --policy agents/{row['task']}/policy.pt "
-                   f"--episodes {len(seeds)} --seed {seeds[0]} --replicates 1 --output_dir agents/{row['task']}")
+        command = (f"python -m laelaps_dmc.evaluate --task {row['task']} --policy agents/{name}/policy.pt "
+                   f"--episodes {len(seeds)} --seed {seeds[0]} --replicates 1{_task_kwargs_flag(task_kwargs)} "
+                   f"--output_dir agents/{name}")
     else:
         p = {**evaluate.PUBLISHED, **protocol}
         report = evaluate.evaluate(row["task"], os.path.join(out, "policy.pt"), p["episodes"], p["seed"],
-                                   replicates=p["replicates"], perturbation=p["perturbation"], num_workers=2)
+                                   task_kwargs=task_kwargs, replicates=p["replicates"],
+                                   perturbation=p["perturbation"], num_workers=2)
         extra = "".join(f" --{k} {p[k]}" for k in ("episodes", "replicates") if p[k] != evaluate.PUBLISHED[k])
-        command = (f"python -m laelaps_dmc.evaluate --task {row['task']} --policy agents/{row['task']}/policy.pt"
-                   f"{extra} --output_dir agents/{row['task']}")
-    report["label"] = row["task"]
+        command = (f"python -m laelaps_dmc.evaluate --task {row['task']} --policy agents/{name}/policy.pt"
+                   f"{extra}{_task_kwargs_flag(task_kwargs)} --output_dir agents/{name}")
+    report["label"] = name
     with open(os.path.join(out, "evaluation.json"), "w") as f:
         f.write(evaluate.report_json([report]))
     evaluate.plot([report], os.path.join(out, "evaluation.png"))
@@ -289,7 +304,10 @@ def retrain_command(row: Dict) -> str:
     from laelaps_dmc import config as config_lib
     argv = [f"--task={row['task']}", f"--seed={row['seed']}", f"--algo={row['algo']}"]
     argv += [f"--preset={row['preset']}"] if row.get("preset") else []
-    argv += [f"--task_kwargs={json.dumps({'w_en': row['w_en']})}"] if row.get("w_en") is not None else []
+    task_kwargs = trial_task_kwargs(row)
+    if row.get("w_en") is not None:
+        task_kwargs["w_en"] = row["w_en"]
+    argv += [f"--task_kwargs={json.dumps(task_kwargs)}"] if task_kwargs else []
     argv += [f"--{k}={v}" for k, v in sorted((row.get("flags") or {}).items())]
     argv += [f"--total_steps={row['total_steps']}"]
     fv = absl_flags.FlagValues()
@@ -298,6 +316,8 @@ def retrain_command(row: Dict) -> str:
     requested = train.config_from_flags(fv)[0]
     saved = config_lib.load_run_config(checkpoints.read_json(os.path.join(row["trial_dir"], "config.json")))
     for field, value, _ in config_lib.differences(saved, requested, config_lib.LEARNER_FIELDS):
+        if isinstance(value, str) and os.path.isabs(value) and value.startswith(ROOT + os.sep):
+            value = os.path.relpath(value, ROOT)  # a file of this repository (an action prior), from its root
         argv.append(f"--{field}={','.join(map(str, value)) if isinstance(value, list) else value}")
     quote = lambda a: a.replace("=", " ", 1) if "{" not in a else a.split("=", 1)[0] + f" '{a.split('=', 1)[1]}'"  # noqa: E731
     return "python -m laelaps_dmc.train " + " ".join(quote(a) for a in argv)

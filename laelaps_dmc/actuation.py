@@ -100,9 +100,9 @@ class ActuationObserver:
         x_des, y_des = kinematics.forward(q_des[0::2], q_des[1::2])
         self.rows["toe_error"].append(np.hypot(x - x_des, y - y_des))
         self.rows["tau"].append(np.array(self._actuators.ctrl, float).ravel())
-        controller = self._task.controller
-        self.rows["kp"].append(np.array(controller.kp, float))
-        self.rows["kv"].append(np.array(controller.kv, float))
+        kp, kv = self._task.tick_gains  # the ramped ones while a new action takes over (action_blend)
+        self.rows["kp"].append(kp)
+        self.rows["kv"].append(kv)
         self.rows["limit_margin"].append(np.minimum(q - self._range[:, 0], self._range[:, 1] - q))
 
     def arrays(self) -> Dict[str, np.ndarray]:

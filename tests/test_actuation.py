@@ -96,3 +96,19 @@ def test_a_learned_policy_file_runs_through_the_observer():
                            "policy.pt")
     summary, arrays, _ = actuation.run_episode("trot_energy", shipped, seed=0, task_kwargs=SHORT)
     assert arrays["tau"].shape[0] == 1000 and summary["kp_hip_max"] == 2000.0
+
+
+def test_under_action_blend_the_recorded_gains_are_the_ramped_ones():
+    from laelaps_dmc import suite
+    env = suite.load("laelaps", "trot_energy_gains", task_kwargs={"random": 0, "action_blend": 0.1, **SHORT})
+    env.reset()
+    observer = actuation.ActuationObserver(env)
+    env.add_tick_callback(observer)
+    first = env.task.nominal_action
+    second = first.copy()
+    second[12:] = [1000.0, 70.0, 800.0, 70.0]
+    env.step(first)
+    env.step(second)
+    kp_hip = observer.arrays()["kp"][:, 0]
+    assert np.all(kp_hip[:251] == 2000.0)  # the first step, and the second's first tick (the blend's start)
+    assert np.all(np.diff(kp_hip[250:301]) < 0) and np.all(kp_hip[300:] == 1000.0)  # 50 ticks = 0.1 s

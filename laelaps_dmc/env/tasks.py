@@ -189,6 +189,16 @@ class Trot(composer.Task):
         k = self._tick - 1
         return self._targets.q_des[k].copy(), self._targets.qdot_des[k].copy()
 
+    @property
+    def tick_gains(self):
+        """The PV gains of the control tick that ran last: (kp [N m/rad], kv [N m s/rad]), each (8,) in actuator
+        order; they differ from `controller.kp` / `kv` while a new action takes over (`config.action_blend`)."""
+        self.tick_targets  # noqa: B018  (raises before the first tick of a step)
+        targets, k = self._targets, self._tick - 1
+        if targets.kp is None:
+            return self._controller.kp.copy(), self._controller.kv.copy()
+        return targets.kp[k].copy(), targets.kv[k].copy()
+
     def action_spec(self, physics):
         return specs.BoundedArray(shape=(12,), dtype=np.float64, minimum=ACTION_LOWER, maximum=ACTION_UPPER,
                                   name="\t".join(ACTION_NAMES))
