@@ -233,13 +233,15 @@ def _task_kwargs_flag(task_kwargs: Dict) -> str:
     return f" --task_kwargs '{json.dumps(task_kwargs)}'" if task_kwargs else ""
 
 
-def ship(row: Dict, agents_dir: str, protocol: Dict = None, name: Optional[str] = None) -> str:
+def ship(row: Dict, agents_dir: str, protocol: Dict = None, name: Optional[str] = None,
+         source: str = "agents/results.csv") -> str:
     """Copies one trial to agents/<name> (default: its task) with its evaluation, curve and README; returns the
     directory.
 
     `protocol` ({"episodes", "replicates"}) re-evaluates the shipped actor with the published protocol's seeds and
     perturbation (`evaluate.PUBLISHED`, by default its episode and replicate counts too), on the trial's task
-    settings (its task_kwargs); None copies the trial's own evaluation (the sweep's protocol)."""
+    settings (its task_kwargs); None copies the trial's own evaluation (the sweep's protocol). `source` names where
+    the README says the seeds' rows are."""
     name = name or row["task"]
     src, out = row["trial_dir"], os.path.join(agents_dir, name)
     task_kwargs = trial_task_kwargs(row)
@@ -272,11 +274,11 @@ def ship(row: Dict, agents_dir: str, protocol: Dict = None, name: Optional[str] 
     with open(os.path.join(out, "report.md"), "w") as f:
         f.write(evaluate.report_markdown([report], row["task"], command))
     with open(os.path.join(out, "README.md"), "w") as f:
-        f.write(_agent_readme(row, data, command, report))
+        f.write(_agent_readme(row, data, command, report, source))
     return out
 
 
-def _agent_readme(row: Dict, data: Dict, command: str, report: Dict) -> str:
+def _agent_readme(row: Dict, data: Dict, command: str, report: Dict, source: str = "agents/results.csv") -> str:
     s, ci = report["summary"], report["ci95"]
     cot = statistics.format_interval({"mean": s["cost_of_transport"]["mean"], **ci["cost_of_transport"]})
     flags = row.get("flags") or {}
@@ -285,7 +287,7 @@ def _agent_readme(row: Dict, data: Dict, command: str, report: Dict) -> str:
              f"(`--keep_best {flags.get('keep_best', 'return')}`, step {_kept_step(row)})" if kept
              else "the trial's last actor")
     return (f"# {row['task']}: {group_label(row)}, seed {row['seed']}, {row['steps']} agent steps\n\n"
-            f"The median seed (by final CoT) of the campaign's `{row['task']}` runs (agents/results.csv, campaign "
+            f"The median seed (by final CoT) of the campaign's `{row['task']}` runs ({source}, campaign "
             f"`{row[CAMPAIGN_COLUMN]}`); trial `{row['trial']}`, trained for {row['train_seconds'] / 60:.0f} min "
             f"of wall-clock on the 2-core development machine.\n\n"
             f"* `policy.pt`: {actor}, deterministic (`laelaps_dmc.load_policy`); `config.json`: every training "

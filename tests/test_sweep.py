@@ -120,6 +120,32 @@ def test_campaign_report_ships_the_median_seed_and_writes_the_tables(swept, tmp_
         assert (out / name).stat().st_size > 10_000, name
 
 
+def test_gains_report_sets_the_seeds_against_their_constant_and_ships_the_median_with_its_actuation(swept, tmp_path):
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    sys.path.insert(0, os.path.join(root, "benchmarks"))
+    import gains_report
+    logdir, _ = swept
+    agents, results = tmp_path / "agents", tmp_path / "results"
+    common = ["--sweeps", logdir, "--baseline", os.path.join(root, "agents", "tuned_gait", "gait.json"),
+              "--agents_dir", str(agents), "--results_dir", str(results), "--ship"]
+    assert gains_report.report(gains_report.parse(common)) == 0  # 2 seeds of the 3 a median needs: no agent
+    text = (results / f"{os.path.basename(logdir)}_report.md").read_text()
+    assert "Only 2 of 3 seeds" in text and not (agents / gains_report.AGENT_NAME).exists()
+    assert gains_report.report(gains_report.parse(common + ["--min_seeds", "2"])) == 0
+    shipped = agents / gains_report.AGENT_NAME
+    for name in ("policy.pt", "config.json", "evaluation.json", "actuation.json", "actuation.png", "README.md"):
+        assert (shipped / name).is_file(), name
+    readme = (shipped / "README.md").read_text()
+    # The trial's task arguments travel into the shipped evaluation command and the actuation report.
+    assert "--task_kwargs '{\"time_limit\": 5.0}'" in readme and "What the robot does" in readme
+    assert "the constant it started at" in readme and "nan" not in readme.lower()
+    assert json.load(open(shipped / "actuation.json"))["task_kwargs"] == {"time_limit": 5.0}
+    for seed in (0, 1):
+        assert (results / f"{os.path.basename(logdir)}_seed{seed}_evaluation.json").is_file()
+    with pytest.raises(SystemExit):
+        gains_report.parse(["--sweeps", str(tmp_path / "missing")])
+
+
 def test_resume_of_a_finished_sweep_trains_nothing(swept):
     logdir, _ = swept
     files = [os.path.join(_trial(logdir, n), f) for n in NAMES for f in ("checkpoint.pt", "policy.pt", "metrics.csv")]
