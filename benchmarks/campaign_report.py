@@ -305,7 +305,7 @@ def retrain_command(row: Dict) -> str:
     from absl import flags as absl_flags
     from laelaps_dmc import config as config_lib
     argv = [f"--task={row['task']}", f"--seed={row['seed']}", f"--algo={row['algo']}"]
-    argv += [f"--preset={row['preset']}"] if row.get("preset") else []
+    argv += [f"--preset={row.get('preset') or 'paper'}"]  # a run without a preset ran the paper's SAC
     task_kwargs = trial_task_kwargs(row)
     if row.get("w_en") is not None:
         task_kwargs["w_en"] = row["w_en"]

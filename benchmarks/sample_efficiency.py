@@ -104,7 +104,8 @@ def command(config: str, seed: int, args) -> List[str]:
     cmd = [sys.executable, "-m", "laelaps_dmc.train", "--task", TASK, "--seed", str(seed), "--logdir", out,
            "--total_steps", "10000000", "--max_train_seconds", str(60 * args.minutes), "--eval_every", "0",
            "--eval_every_seconds", str(60 * args.eval_minutes), "--eval_episodes", str(EVAL_EPISODES),
-           "--checkpoint_every", "1000", "--torch_threads", "1", "--noprogress", *CONFIGS[config]]
+           "--checkpoint_every", "1000", "--torch_threads", "1", "--noprogress", "--preset", "paper",
+           *CONFIGS[config]]  # each configuration is its flags over the paper's SAC
     if os.path.exists(os.path.join(out, "checkpoint.pt")):
         cmd.append("--resume")
     return cmd

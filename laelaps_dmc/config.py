@@ -11,6 +11,7 @@ The packages import the module of their own layer; users and the commands import
 
 from laelaps_dmc.env.config import TaskConfig, field_docs  # noqa: F401
 from laelaps_dmc.learning.config import *  # noqa: F401,F403
-from laelaps_dmc.learning.config import (BACKENDS, CONFIG_VERSION, FRAMES_PER_BATCH, IDENTITY_FIELDS,  # noqa: F401
+from laelaps_dmc.learning.config import (BACKENDS, CONFIG_VERSION, DEFAULT_PRESET, FRAMES_PER_BATCH,  # noqa: F401
+                                         IDENTITY_FIELDS,
                                          KEEP_BEST, LEARNER_FIELDS, PRESETS, RUN_FIELDS, LearnerConfig, RunConfig,
                                          default_frames_per_batch, differences, flat_fields, load_run_config)

@@ -77,7 +77,7 @@ def define_flags(fv: flags.FlagValues = flags.FLAGS) -> None:
     flags.DEFINE_enum("algo", None, list(LEARNERS), "learning algorithm of every trial (default: the preset's, else "
                       "train's default sac)", flag_values=fv)
     flags.DEFINE_enum("preset", None, list(getattr(config_lib, "PRESETS", {})), "train's named preset "
-                      "(laelaps_dmc.config.PRESETS) for every trial", flag_values=fv)
+                      "(laelaps_dmc.config.PRESETS) for every trial; default: none, the paper's SAC", flag_values=fv)
     flags.DEFINE_list("w_en", [], "comma-separated energy weights w_en [m/J] (>= 0) put into task_kwargs['w_en']; "
                       "one trial per value; default: the task's own w_en", flag_values=fv)
     flags.DEFINE_integer("total_steps", 20_000, "agent steps per trial (0.5 s of simulated time each)",

@@ -16,8 +16,8 @@ from laelaps_dmc import load_policy, suite
 from laelaps_dmc.learning import policy as policy_lib
 from laelaps_dmc.learning import torchrl_env
 
-TINY = ["--task_kwargs", json.dumps({"time_limit": 5.0}), "--learning_starts", "20", "--buffer_size", "400",
-        "--batch_size", "32", "--eval_episodes", "1", "--eval_every", "0", "--noprogress"]
+TINY = ["--preset", "paper", "--task_kwargs", json.dumps({"time_limit": 5.0}), "--learning_starts", "20",
+        "--buffer_size", "400", "--batch_size", "32", "--eval_episodes", "1", "--eval_every", "0", "--noprogress"]
 
 
 def _env():
@@ -170,6 +170,12 @@ def test_a_prior_on_a_bound_is_moved_just_inside_and_the_tuned_gait_is_left_alon
     spec12 = suite.load("laelaps", "trot_energy").action_spec()
     tuned = np.asarray(json.load(open(action_prior.TUNED_GAIT_FILE))["action"])
     np.testing.assert_array_equal(action_prior.resolve("tuned", spec12.minimum, spec12.maximum), tuned)
+    # On a gains task (16 numbers) `tuned` is the gait tuned with its gains, so the default preset runs there too.
+    spec16 = suite.load("laelaps", "trot_energy_gains").action_spec()
+    gains = np.asarray(json.load(open(action_prior.TUNED_GAINS_FILE))["action"])
+    np.testing.assert_allclose(action_prior.resolve("tuned", spec16.minimum, spec16.maximum), gains, rtol=1e-9)
+    with pytest.raises(ValueError, match="actions of \\[12, 16\\] numbers; this action has 3"):
+        action_prior.resolve("tuned", np.zeros(3), np.ones(3))
 
 
 def test_a_wall_clock_budget_stops_the_run_with_its_final_evaluation(tmp_path):
@@ -252,7 +258,14 @@ def test_the_sample_efficient_preset_is_the_benchmarked_configuration():
     assert preset.learner == config(*sample_efficiency.CONFIGS["sac_prior_held"]).learner
     assert preset.learner.action_prior == "tuned" and preset.learner.actor_warmup_updates > 0
     assert config("--preset", "sample_efficient", "--alpha_init", "0.5").learner.alpha_init == 0.5  # flags win
-    assert config("--preset", "paper").learner == config().learner
+    # --preset paper is the paper's SAC, the dataclasses' defaults; no --preset is the default preset.
+    from laelaps_dmc.config import DEFAULT_PRESET, PRESETS, LearnerConfig, RunConfig
+    paper = config("--preset", "paper")
+    assert paper.learner == LearnerConfig() and paper.total_steps == RunConfig().total_steps
+    default = config()
+    assert default.preset == DEFAULT_PRESET and default.learner == preset.learner  # sample_efficient's learner
+    assert (default.total_steps, default.keep_best) == (PRESETS[DEFAULT_PRESET]["total_steps"], "cost_of_transport")
+    assert config("--total_steps", "500").total_steps == 500  # flags win over the default preset too
 
 
 @pytest.mark.parametrize("algo", ["sac", "crossq"])

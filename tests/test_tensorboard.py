@@ -27,7 +27,7 @@ def run(tmp_path_factory):
     logdir = str(tmp_path_factory.mktemp("tb") / "run")
     cmd = [sys.executable, "-m", "laelaps_dmc.train", "--total_steps", "40", "--logdir", logdir,
            "--task_kwargs", json.dumps({"time_limit": 5.0}), "--learning_starts", "20", "--buffer_size", "1000",
-           "--batch_size", "16", "--eval_every", "0", "--eval_episodes", "1", "--progress=false"]
+           "--batch_size", "16", "--eval_every", "0", "--eval_episodes", "1", "--progress=false", "--preset", "paper"]
     env = dict(os.environ, MUJOCO_GL="egl", PYTHONWARNINGS="ignore::DeprecationWarning")
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300, env=env)
     assert proc.returncode == 0, proc.stderr[-3000:]

@@ -106,7 +106,7 @@ def test_a_training_run_resumes_at_the_level_it_reached(tmp_path):
     cmd = [sys.executable, "-m", "laelaps_dmc.train", "--task", "terrain_trot_energy", "--logdir", logdir,
            "--task_kwargs", json.dumps({"time_limit": 3.0, "terrain_start_level": 0.5, "terrain_step": 0.1}),
            "--learning_starts", "50", "--buffer_size", "1000", "--eval_episodes", "1", "--eval_every", "0",
-           "--checkpoint_every", "1000", "--progress=false", "--total_steps", "40"]
+           "--checkpoint_every", "1000", "--progress=false", "--total_steps", "40", "--preset", "paper"]
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300, env=env)
     assert proc.returncode == 0, proc.stderr[-3000:]
     ckpt = torch.load(os.path.join(logdir, "checkpoint.pt"), weights_only=True)

@@ -24,8 +24,9 @@ from absl import flags
 from laelaps_dmc import cli, config as config_lib, load_policy, suite, train, versions
 from laelaps_dmc.env.observations import flatten_observation
 
-TINY = ["--task_kwargs", json.dumps({"time_limit": 5.0}), "--learning_starts", "50", "--buffer_size", "1000",
-        "--eval_episodes", "1", "--progress=false"]
+#: The paper's SAC (--preset paper: the mechanics under test are the loop's, not the default preset's start).
+TINY = ["--preset", "paper", "--task_kwargs", json.dumps({"time_limit": 5.0}), "--learning_starts", "50",
+        "--buffer_size", "1000", "--eval_episodes", "1", "--progress=false"]
 
 
 def _cmd(*args):

@@ -26,9 +26,13 @@ TUNED = "tuned"
 #: default knee Kv 60 N m s/rad is its lower bound), where one side of the map would collapse to a point; 1e-4 of the
 #: range moves the shipped tuned gait not at all (its x0 is 5e-4 of the range inside) and a gain by ~0.01.
 BOUND_MARGIN = 1e-4
+_AGENTS = os.path.join(os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)))), "agents")
 #: The gait `tuned` names: the CMA-ES result shipped in the repository (python -m laelaps_dmc.tune_gait).
-TUNED_GAIT_FILE = os.path.join(os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)))), "agents", "tuned_gait",
-                               "gait.json")
+TUNED_GAIT_FILE = os.path.join(_AGENTS, "tuned_gait", "gait.json")
+#: What `tuned` names on a task whose action also sets the PV gains (16 numbers): the gait tuned with its gains.
+TUNED_GAINS_FILE = os.path.join(_AGENTS, "tuned_gait_gains", "gait.json")
+#: `tuned` per action size: the CMA-ES constant of that action space.
+TUNED_FILES = {12: TUNED_GAIT_FILE, 16: TUNED_GAINS_FILE}
 
 
 def check(prior, low, high) -> np.ndarray:
@@ -63,7 +67,8 @@ def to_normalized(a, low, high, prior: Optional[np.ndarray] = None) -> np.ndarra
 
 def resolve(spec: str, low, high, nominal_action=None) -> Optional[np.ndarray]:
     """The prior named by `spec`: "box" -> None, "nominal" -> the task's nominal action, "tuned" -> the shipped
-    tuned gait (TUNED_GAIT_FILE), else a gait JSON file."""
+    CMA-ES constant of the action's size (`TUNED_FILES`: the tuned gait, or on a gains task the gait tuned with its
+    gains), else a gait JSON file."""
     if spec == BOX:
         return None
     if spec == NOMINAL:
@@ -71,10 +76,15 @@ def resolve(spec: str, low, high, nominal_action=None) -> Optional[np.ndarray]:
             raise ValueError("action_prior='nominal' needs the task's nominal action")
         return check(inside(nominal_action, low, high, spec), low, high)
     if spec == TUNED:
-        if not os.path.isfile(TUNED_GAIT_FILE):
-            raise FileNotFoundError(f"action_prior='tuned' reads {TUNED_GAIT_FILE}, which this installation lacks "
+        size = int(np.size(low))
+        if size not in TUNED_FILES:
+            raise ValueError(f"action_prior='tuned' names a tuned constant for actions of {sorted(TUNED_FILES)} "
+                             f"numbers; this action has {size}: pass a gait JSON file")
+        path = TUNED_FILES[size]
+        if not os.path.isfile(path):
+            raise FileNotFoundError(f"action_prior='tuned' reads {path}, which this installation lacks "
                                     "(install from a clone of the repository, or pass the gait JSON's path)")
-        spec = TUNED_GAIT_FILE
+        spec = path
     try:
         return check(inside(load_constant_action(spec, low, high), low, high, spec), low, high)
     except FileNotFoundError:

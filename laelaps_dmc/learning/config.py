@@ -79,7 +79,8 @@ class LearnerConfig:
     """Critic updates before BatchRenorm1d's renormalisation corrections switch on (CrossQ)."""
     action_prior: str = "box"
     """Where the policy's zero output lands: box (the middle of the eq. 10 bounds), nominal (the task's nominal
-    gait), tuned (the repository's agents/tuned_gait/gait.json) or a gait JSON file with "action"; a
+    gait), tuned (the repository's agents/tuned_gait/gait.json; on a gains task, 16 numbers,
+    agents/tuned_gait_gains/gait.json) or a gait JSON file with "action"; a
     piecewise-affine map keeps the bounds."""
     actor_init_scale: float = 1.0
     """Factor on the actor's last-layer initial weights; below 1 its biases start at 0 too, so the untrained
@@ -260,11 +261,20 @@ class RunConfig:
 #: with 2000 critic-only updates first, a lower initial entropy coefficient, and TD3+BC's term holding it near the
 #: gait (prior_weight 0.4). The reward-variant campaign ran it before prior_weight was part of it (prior_weight 0): those
 #: runs' config.json files say so, and their agents' READMEs give the flag.
+#: "default": what `python -m laelaps_dmc.train` runs when --preset is not given: sample_efficient for 12000 agent
+#: steps, evaluated every 1000 on 5 episodes, keeping in best_policy.pt the lowest-CoT actor that reached every goal:
+#: benchmarks/prior_weight.sh's trial, whose three seeds ended at CoT 0.84-0.90 with every goal reached in 12-17 min
+#: on one core (docs/results.md, "After the campaign"; the shipped agents/trot_energy is its seed 1).
 PRESETS: Dict[str, Dict[str, Any]] = {
     "paper": {},
     "sample_efficient": {"algo": "sac", "action_prior": "tuned", "actor_init_scale": 0.01, "actor_init_std": 0.1,
                          "actor_warmup_updates": 2000, "alpha_init": 0.1, "prior_weight": 0.4},
 }
+PRESETS["default"] = {**PRESETS["sample_efficient"], "total_steps": 12_000, "eval_every": 1000, "eval_episodes": 5,
+                      "keep_best": "cost_of_transport"}
+#: The preset of a train command line without --preset (`laelaps_dmc.training.flags`); --preset paper (or an empty
+#: --preset=) is the paper's SAC, the dataclass defaults.
+DEFAULT_PRESET = "default"
 
 LEARNER_FIELDS = tuple(f.name for f in dataclasses.fields(LearnerConfig))
 RUN_FIELDS = tuple(f.name for f in dataclasses.fields(RunConfig) if f.name != "learner")

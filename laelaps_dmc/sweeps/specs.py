@@ -50,7 +50,8 @@ def train_argv(task: str, seed: int, total_steps: int, logdir: str, task_kwargs:
     argv = [f"--task={task}", f"--seed={seed}", f"--total_steps={total_steps}", f"--logdir={logdir}",
             f"--task_kwargs={json.dumps(task_kwargs, sort_keys=True)}", "--progress=false"]
     argv += [f"--algo={algo}"] if algo else []
-    argv += [f"--preset={preset}"] if preset else []
+    # No preset is none, the paper's SAC (train's own default is config.DEFAULT_PRESET): the sweeps' rows keep it.
+    argv += [f"--preset={preset or ''}"]
     run_kwargs = {"torch_threads": threads, **run_kwargs}
     return argv + [f"--{k}={_flag_value(v)}" for k, v in sorted(run_kwargs.items())]
 

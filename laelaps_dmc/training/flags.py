@@ -33,6 +33,10 @@ def define_flags(fv: flags.FlagValues = flags.FLAGS) -> None:
     defaults = config_lib.flat_fields(RunConfig())
     for name in config_lib.RUN_FIELDS + config_lib.LEARNER_FIELDS:
         default, doc = defaults[name], docs[name]
+        if name == "preset":  # the command's default is the best measured configuration, not the paper's
+            default = config_lib.DEFAULT_PRESET
+            doc += (f" Default: {config_lib.DEFAULT_PRESET} (config.PRESETS: "
+                    f"{config_lib.PRESETS[config_lib.DEFAULT_PRESET]}); paper: the paper's SAC.")
         if name in _ENUMS:
             flags.DEFINE_enum(name, default, list(_ENUMS[name]), doc, flag_values=fv)
         elif name in _JSON_FIELDS:
