@@ -199,7 +199,7 @@ def test_sigkill_after_a_checkpoint_then_resume(tmp_path):
     logdir = str(tmp_path / "run")
     # A 40-row buffer wraps before the kill, so the resume needs the checkpoint's undo log.
     args = ["--logdir", logdir, "--checkpoint_every", "30", "--eval_every", "0", "--batch_size", "16",
-            *TINY[:4], "--buffer_size", "40", "--progress=false"]
+            *TINY[:6], "--buffer_size", "40", "--progress=false"]
     env = dict(os.environ, MUJOCO_GL="egl", PYTHONWARNINGS="ignore::DeprecationWarning")
     stderr = open(tmp_path / "killed_run.stderr", "w+")  # a file, not a pipe nobody drains while we wait
     proc = subprocess.Popen(_cmd("--total_steps", "100000", *args), env=env, stdout=subprocess.DEVNULL,
