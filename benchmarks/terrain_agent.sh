@@ -21,7 +21,13 @@ for seed in $SEEDS; do
   D="$DIR/terrain_seed$seed"
   RESUME=""
   [ -f "$D/checkpoint.pt" ] && RESUME="--resume"
+  LOG="$DIR/terrain_seed$seed.log"
   python -m laelaps_dmc.train --task terrain_trot_energy --seed "$seed" --logdir "$D" --total_steps "$STEPS" \
       --task_kwargs '{"privileged_state": true, "imu_noise": 1.0}' --preset sample_efficient --prior_weight 0.1 \
-      --keep_best return --eval_every 2000 --eval_episodes 5 --torch_threads 1 --noprogress $RESUME
+      --keep_best return --eval_every 2000 --eval_episodes 5 --torch_threads 1 --noprogress $RESUME 2>&1 | tee -a "$LOG"
+  # A run stopped by a signal exits 0 with its checkpoint written: stop here rather than start the next seed.
+  if tail -n 3 "$LOG" | grep -q "stopped by signal"; then
+    echo "seed $seed was stopped before its last step; run this script again with the same DIR to resume it"
+    exit 130
+  fi
 done
