@@ -60,6 +60,8 @@ SUMMARY_KEYS = {
     "peak_torque_fraction_knee_steady": ("peak |torque| of the knees / limit, after the first gait cycle", "1"),
     "saturated_share_hip_steady": ("ticks with a hip at its limit, after the first gait cycle", "share"),
     "saturated_share_knee_steady": ("ticks with a knee at its limit, after the first gait cycle", "share"),
+    "saturated_share_hip_steady_off_liftoff": ("ticks with a hip at its limit, after the first gait cycle, other than "
+                                               "its leg's liftoff tick", "share"),
     "toe_error_rms": ("toe tracking error, RMS", "mm"),
     "toe_error_p95": ("toe tracking error, 95th percentile", "mm"),
     "toe_error_max": ("toe tracking error, max", "mm"),
@@ -90,7 +92,9 @@ class ActuationObserver:
         self._actuators = env.physics.bind(task.robot.actuators)
         self.torque_limit = np.asarray(task.controller.torque_limit, float)
         self.pv_timestep = float(task.pv_timestep)
-        self.rows: Dict[str, List[np.ndarray]] = {k: [] for k in ("tau", "kp", "kv", "toe_error", "limit_margin")}
+        self.rows: Dict[str, List[np.ndarray]] = {k: [] for k in ("tau", "kp", "kv", "toe_error", "limit_margin",
+                                                                  "liftoff")}
+        self._planner = task.planner
 
     def __call__(self, physics):
         q = np.array(self._joints.qpos, float).ravel()
@@ -104,6 +108,10 @@ class ActuationObserver:
         self.rows["kp"].append(kp)
         self.rows["kv"].append(kv)
         self.rows["limit_margin"].append(np.minimum(q - self._range[:, 0], self._range[:, 1] - q))
+        # The tick's planner time is the tick count before it; t_traj = 0 is a leg's first swing tick (eq. 3), where
+        # eq. (5)'s stance velocity -V_st steps to eq. (4)'s swing start at rest.
+        t = (len(self.rows["tau"]) - 1) * self.pv_timestep
+        self.rows["liftoff"].append(self._planner.t_traj(t) < 0.5 * self.pv_timestep)
 
     def arrays(self) -> Dict[str, np.ndarray]:
         """(n_ticks, 8) per quantity (toe_error: (n_ticks, 4) in LEGS order) and the tick times `t` [s]."""
@@ -128,6 +136,10 @@ def episode_summary(arrays: Dict[str, np.ndarray], torque_limit: np.ndarray, rec
         out[f"peak_torque_fraction_{joint}_steady"] = float(fraction[steady][:, mask].max()) if steady.any() else None
         out[f"saturated_share_{joint}_steady"] = (float(at_limit[steady][:, mask].any(axis=1).mean())
                                                   if steady.any() else None)
+    # What the planner's liftoff velocity step does not explain (BUILD_NOTES, "Where the hips hit their limit").
+    liftoff = np.asarray(arrays["liftoff"], bool)[:, np.flatnonzero(HIPS) // 2]  # each hip's own leg
+    off_liftoff = (at_limit[:, HIPS] & ~liftoff)[steady]
+    out["saturated_share_hip_steady_off_liftoff"] = float(off_liftoff.any(axis=1).mean()) if steady.any() else None
     out["toe_error_rms"] = float(1e3 * np.sqrt(np.mean(toe ** 2)))
     out["toe_error_p95"] = float(1e3 * np.quantile(toe, 0.95))
     out["toe_error_max"] = float(1e3 * toe.max())

@@ -50,7 +50,8 @@ def test_the_steady_window_leaves_out_the_start_and_is_undefined_when_the_episod
     tau = np.zeros((10, 8))
     tau[0, 0] = 70.21  # a hip at its limit in the first tick only
     arrays = {"t": t, "tau": tau, "toe_error": np.full((10, 4), 0.002), "kp": np.full((10, 8), 2000.0),
-              "kv": np.full((10, 8), 40.0), "limit_margin": np.full((10, 8), 0.5)}
+              "kv": np.full((10, 8), 40.0), "limit_margin": np.full((10, 8), 0.5),
+              "liftoff": np.zeros((10, 4), bool)}
     limit = np.tile([70.21, 109.76], 4)
     s = actuation.episode_summary(arrays, limit, {"cost_of_transport": float("nan"), "success": True})
     assert s["peak_torque_fraction_hip"] == 1.0 and s["saturated_share_hip"] == pytest.approx(0.1)
@@ -112,3 +113,16 @@ def test_under_action_blend_the_recorded_gains_are_the_ramped_ones():
     kp_hip = observer.arrays()["kp"][:, 0]
     assert np.all(kp_hip[:251] == 2000.0)  # the first step, and the second's first tick (the blend's start)
     assert np.all(np.diff(kp_hip[250:301]) < 0) and np.all(kp_hip[300:] == 1000.0)  # 50 ticks = 0.1 s
+
+
+def test_the_constant_gait_plus_gains_hits_the_hip_limit_only_at_liftoff():
+    """Eq. (5)'s stance ends at -V_st and eq. (4)'s swing starts at rest: the velocity set-point's step at liftoff
+    (t_traj = 0) is where the PV law clips, one tick per leg per gait cycle, and nowhere else (BUILD_NOTES)."""
+    import os
+    gait = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "agents", "tuned_gait_gains",
+                        "gait.json")
+    summary, arrays, _ = actuation.run_episode("trot_energy_gains", "constant:" + gait, seed=100,
+                                               task_kwargs={"time_limit": 3.0, "goal_distance": 100.0})
+    assert summary["saturated_share_hip_steady"] > 0
+    assert summary["saturated_share_hip_steady_off_liftoff"] == 0.0
+    assert arrays["liftoff"].sum(axis=0).tolist() == [3, 3, 3, 3]  # 3 s, one liftoff per leg per 1 s cycle
