@@ -10,7 +10,8 @@
 # from the constant gait), STEPS agent steps, its evaluations at the curriculum's top level (the benchmark's
 # hardest conditions; training/build.TERRAIN_EVALUATION) keeping the best-return actor. Seeds run one after
 # another; a killed run resumes from its checkpoint when the script is started again with the same DIR, at its
-# stored curriculum level (a finished run's resume ends at once). Estimate: ~3 agent steps/s on one loaded core, 60000 steps ~5.5 h per seed.
+# stored curriculum level (a finished run's resume ends at once). Measured: 35790 steps in 71 min on one core while the
+# other trained too (8.4 agent steps/s), so 60000 steps ~2 h per seed.
 set -uo pipefail
 DIR=${1:?usage: bash benchmarks/terrain_agent.sh DIR  (outside the work tree)}
 STEPS=${STEPS:-60000}
