@@ -248,8 +248,8 @@ def ship(row: Dict, agents_dir: str, protocol: Dict = None, name: Optional[str] 
     os.makedirs(out, exist_ok=True)
     # The actor the final evaluation scored: policy.pt, or best_policy.pt under `sweep --final_policy best`.
     shutil.copy2(os.path.join(src, row.get("policy") or "policy.pt"), os.path.join(out, "policy.pt"))
-    for name in ("config.json", "metrics.csv"):
-        shutil.copy2(os.path.join(src, name), os.path.join(out, name))
+    for file in ("config.json", "metrics.csv"):
+        shutil.copy2(os.path.join(src, file), os.path.join(out, file))
     plot_training.plot(out, os.path.join(out, "learning_curve.png"), title=f"{name}, {row['trial']}")
     with open(os.path.join(src, sweep.EVALUATION_FILE)) as f:
         data = json.load(f)

@@ -42,7 +42,20 @@ MAX_ABS_YAW = 0.1  # rad, the issue's heading criterion
 
 def _interval(row: Dict) -> str:
     return statistics.format_interval({"mean": row["cost_of_transport"], "low": row["cost_of_transport_low"],
-                                       "high": row["cost_of_transport_high"]})
+                                       "high": row["cost_of_transport_high"]}, 3)
+
+
+def episode_cots(report: Dict) -> Dict[int, float]:
+    """{seed: CoT} of an evaluation report's episodes (None where the robot did not move forward)."""
+    return {int(e["seed"]): e.get("cost_of_transport") for e in report["episodes"]}
+
+
+def paired_difference(learned: Dict[int, float], constant: Dict[int, float]) -> Dict:
+    """The mean over the shared episodes of learned - constant CoT, with its bootstrap interval: the same seed is
+    the same start, goal and (for a constant) the same chaotic branch, so the pair's difference is the learner's."""
+    diffs = [learned[k] - constant[k] for k in sorted(learned) if learned[k] is not None
+             and constant.get(k) is not None]
+    return statistics.mean_interval(diffs)
 
 
 def baseline_row(task: str, task_kwargs: Dict, episodes: int, seed: int, path: str = BASELINE) -> Dict:
@@ -51,31 +64,34 @@ def baseline_row(task: str, task_kwargs: Dict, episodes: int, seed: int, path: s
     s, ci = r["summary"], r["ci95"]
     return {"cost_of_transport": s["cost_of_transport"]["mean"], "cost_of_transport_low": ci["cost_of_transport"]["low"],
             "cost_of_transport_high": ci["cost_of_transport"]["high"], "success": s["success"]["mean"],
-            "max_abs_yaw": s["max_abs_yaw"]["mean"], "speed": s["speed"]["mean"]}
+            "max_abs_yaw": s["max_abs_yaw"]["mean"], "speed": s["speed"]["mean"], "episode_cots": episode_cots(r)}
 
 
 def verdict(median: Dict, baseline: Dict) -> Dict:
-    """The issue's criteria for the median seed against the baseline (all True: met)."""
-    cot = median["cost_of_transport"]
+    """The issue's criteria for the median seed against the baseline (all True: met), and the paired reading."""
+    cot, paired = median["cost_of_transport"], median.get("paired_difference") or {}
     return {"every goal": median["success"] >= 1.0,
             f"|yaw| <= {MAX_ABS_YAW} rad": median["max_abs_yaw"] <= MAX_ABS_YAW,
             "CoT below the baseline's interval": cot is not None and cot < baseline["cost_of_transport_low"],
             "its whole interval below the baseline's": cot is not None
-            and median["cost_of_transport_high"] < baseline["cost_of_transport_low"]}
+            and median["cost_of_transport_high"] < baseline["cost_of_transport_low"],
+            "paired difference's interval below 0": paired.get("high") is not None and paired["high"] < 0}
 
 
 def table(rows: List[Dict], baseline: Dict, baseline_path: str = BASELINE) -> str:
-    lines = ["| run | policy scored | CoT [95 % interval] | reached the goal | max abs yaw (rad) | speed (m/s) |",
-             "|---|---|---|---|---|---|",
-             f"| the constant it started at | {os.path.relpath(baseline_path, ROOT)} | {_interval(baseline)} | "
+    lines = ["| run | policy scored | CoT [95 % interval] | minus the constant's, paired by episode [95 %] | "
+             "reached the goal | max abs yaw (rad) | speed (m/s) |",
+             "|---|---|---|---|---|---|---|",
+             f"| the constant it started at | {os.path.relpath(baseline_path, ROOT)} | {_interval(baseline)} | - | "
              f"{100 * baseline['success']:.0f} % | {baseline['max_abs_yaw']:.3f} | {baseline['speed']:.3f} |"]
     for r in rows:
         kept = r.get("policy") or "policy.pt"
         if kept == "best_policy.pt":
             kept += f" (step {campaign_report._kept_step(r)})"
+        diff = statistics.format_interval(r["paired_difference"], 3)
         lines.append(f"| seed {r['seed']}, {r['steps']} steps, {r['train_seconds'] / 60:.0f} min | {kept} | "
-                     f"{_interval(r) if r['cost_of_transport'] is not None else 'n/a'} | {100 * r['success']:.0f} % | "
-                     f"{r['max_abs_yaw']:.3f} | {r['speed']:.3f} |")
+                     f"{_interval(r) if r['cost_of_transport'] is not None else 'n/a'} | {diff} | "
+                     f"{100 * r['success']:.0f} % | {r['max_abs_yaw']:.3f} | {r['speed']:.3f} |")
     return "\n".join(lines)
 
 
@@ -85,8 +101,10 @@ def actuation_report(task: str, task_kwargs: Dict, policy: str, episodes: int, s
     from laelaps_dmc import actuation
     fv = flags.FlagValues()
     actuation.define_flags(fv)
+    # The command as a reader in the repository root types it.
+    shown = os.path.relpath(out, ROOT) if os.path.abspath(out).startswith(ROOT + os.sep) and os.getcwd() == ROOT else out
     fv(["actuation", f"--task={task}", f"--policy={policy}", f"--episodes={episodes}", f"--seed={seed}",
-        f"--task_kwargs={json.dumps(task_kwargs)}", f"--output_dir={out}"])
+        f"--task_kwargs={json.dumps(task_kwargs)}", f"--output_dir={shown}"])
     actuation.run(fv)
     with open(os.path.join(out, "actuation.json")) as f:
         return json.load(f)
@@ -108,6 +126,9 @@ def report(args) -> int:
         raise SystemExit(f"the trials were evaluated on different episodes {sorted(seeds)}")
     episodes = list(seeds.pop())
     baseline = baseline_row(task, task_kwargs, len(episodes), episodes[0], args.baseline)
+    for r in rows:
+        report_ = checkpoints.read_json(os.path.join(r["trial_dir"], sweep.EVALUATION_FILE))["evaluation"]
+        r["paired_difference"] = paired_difference(episode_cots(report_), baseline["episode_cots"])
     median = campaign_report.median_seed(rows)
     checks = verdict(median, baseline)
     name = "_".join(os.path.basename(os.path.normpath(d)) for d in sweeps)
@@ -134,7 +155,9 @@ def report(args) -> int:
                     "; ".join(f"{k}: {'yes' if v else 'no'}" for k, v in checks.items()) + ".\n\n"
                     f"## What the robot does\n\n`{act['command']}` ([actuation.md](actuation.md)). After the "
                     f"standing start's first gait cycle a hip is at its torque limit in "
-                    f"{100 * steady('saturated_share_hip_steady'):.1f} % of the 2 ms ticks and a knee in "
+                    f"{100 * steady('saturated_share_hip_steady'):.1f} % of the 2 ms ticks "
+                    f"({100 * steady('saturated_share_hip_steady_off_liftoff'):.1f} % other than its leg's liftoff "
+                    f"tick, where eqs. (4)-(5)'s velocity set-point steps; BUILD_NOTES) and a knee in "
                     f"{100 * steady('saturated_share_knee_steady'):.1f} %; the toes track to "
                     f"{steady('toe_error_rms'):.1f} mm RMS ({steady('toe_error_p95'):.1f} mm at the 95th "
                     f"percentile); the joints come no closer than {steady('min_joint_limit_margin'):.3f} rad to "
