@@ -16,34 +16,45 @@ AGENTS = Path(__file__).resolve().parents[1] / "agents"
 SHIPPED = sorted(p.parent.name for p in AGENTS.glob("*/policy.pt"))
 
 
+def _trained_on(folder):
+    """(task, task_kwargs) the agent was trained and evaluated with (its config.json). The folder names the task
+    family: agents/trot_energy_gains/ was trained on trot_cot_gains, the same action, physics and metrics under the
+    reward that prices the CoT."""
+    config = json.loads((AGENTS / folder / "config.json").read_text())
+    return config["task"], dict(config.get("task_kwargs") or {})
+
+
 def test_the_paper_task_has_a_shipped_agent():
     assert "trot_energy" in SHIPPED, SHIPPED
 
 
-@pytest.mark.parametrize("task", SHIPPED)
-def test_shipped_policy_is_plain_data_and_trots(task):
-    path = AGENTS / task / "policy.pt"
+@pytest.mark.parametrize("folder", SHIPPED)
+def test_shipped_policy_is_plain_data_and_trots(folder):
+    path = AGENTS / folder / "policy.pt"
     torch.load(path, weights_only=True)  # no pickled code
     policy = laelaps_dmc.load_policy(path)
-    env = suite.load("laelaps", task, task_kwargs={"random": 100})
+    task, task_kwargs = _trained_on(folder)
+    env = suite.load("laelaps", task, task_kwargs={"random": 100, **task_kwargs})
     spec = env.action_spec()
+    # The folder's own task takes the same action (the name a user looks for is a task of the suite).
+    assert suite.load("laelaps", folder).action_spec().shape == spec.shape
     ts = env.reset()
     for _ in range(6):  # 3 s
         action = policy(ts.observation)
-        assert action.shape == (12,)
+        assert action.shape == spec.shape
         assert np.all(action >= spec.minimum - 1e-9) and np.all(action <= spec.maximum + 1e-9)
         ts = env.step(action)
         assert not ts.last()
     assert env.task.metrics["distance"] > 0.3
 
 
-@pytest.mark.parametrize("task", SHIPPED)
-def test_shipped_evaluation_is_of_this_policy_and_finite(task):
-    """The evaluation next to the policy was made on the agent's own task, and every number in it is finite or an
-    explicit null (strict JSON: no NaN)."""
-    with open(AGENTS / task / "evaluation.json") as f:
-        reports = json.loads(f.read(), parse_constant=lambda c: pytest.fail(f"{task}: {c} in evaluation.json"))
+@pytest.mark.parametrize("folder", SHIPPED)
+def test_shipped_evaluation_is_of_this_policy_and_finite(folder):
+    """The evaluation next to the policy was made on the task the agent was trained on, and every number in it is
+    finite or an explicit null (strict JSON: no NaN)."""
+    with open(AGENTS / folder / "evaluation.json") as f:
+        reports = json.loads(f.read(), parse_constant=lambda c: pytest.fail(f"{folder}: {c} in evaluation.json"))
     (report,) = reports
+    task, _ = _trained_on(folder)
     assert report["task"] == task
     assert len(report["episodes"]) >= 10
-    assert json.loads((AGENTS / task / "config.json").read_text())["task"] == task  # trained on it, too
