@@ -8,7 +8,8 @@ and with --ship the median seed as agents/trot_energy_gains/.
 * The baseline, `agents/tuned_gait_gains/gait.json` as a constant policy, is evaluated here on the same episodes,
   task and task arguments (a constant action runs bit for bit the same under `action_blend`).
 * The verdict is the issue's: the median seed (by CoT) reaches every goal, |yaw| <= 0.1 rad, and its CoT is below
-  the baseline's "beyond its interval": its whole 95 % interval lies below the baseline's.
+  the baseline's "beyond its interval", read on its mean and on its whole 95 % interval; beside it the paired
+  reading (learned minus constant CoT on the same episodes, its interval below 0).
 * `--ship` copies the median trial to `agents/trot_energy_gains/` (`campaign_report.ship`: policy.pt, config.json,
   metrics.csv, learning curve, the trial's evaluation, README) and runs `python -m laelaps_dmc.actuation` on the
   same 10 episodes into it (the gains over an episode, peak torques against the limits, toe tracking error), then

@@ -219,4 +219,5 @@ class TrotController:
         Returns an internal buffer, overwritten by the next call: copy it to keep it.
         """
         kp, kv = (self.kp, self.kv) if targets.kp is None else (targets.kp[tick], targets.kv[tick])
-        return pv_torque(targets.q_des[tick], targets.qdot_des[tick], q, qdot, kp, kv, self.torque_limit, out=self._tau, lower_limit=self._lower_limit)
+        return pv_torque(targets.q_des[tick], targets.qdot_des[tick], q, qdot, kp, kv, self.torque_limit,
+                         out=self._tau, lower_limit=self._lower_limit)

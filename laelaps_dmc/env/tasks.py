@@ -184,20 +184,23 @@ class Trot(composer.Task):
     def tick_targets(self):
         """The joint targets of the control tick that ran last: (q_des [rad], qdot_des [rad/s]), each (8,) in actuator
         order. For tick observers (`LaelapsEnvironment.add_tick_callback`)."""
-        if getattr(self, "_targets", None) is None or self._tick == 0:
-            raise RuntimeError("no control tick has run in this agent step yet")
-        k = self._tick - 1
+        k = self._last_tick()
         return self._targets.q_des[k].copy(), self._targets.qdot_des[k].copy()
 
     @property
     def tick_gains(self):
         """The PV gains of the control tick that ran last: (kp [N m/rad], kv [N m s/rad]), each (8,) in actuator
         order; they differ from `controller.kp` / `kv` while a new action takes over (`config.action_blend`)."""
-        self.tick_targets  # noqa: B018  (raises before the first tick of a step)
-        targets, k = self._targets, self._tick - 1
+        targets, k = self._targets, self._last_tick()
         if targets.kp is None:
             return self._controller.kp.copy(), self._controller.kv.copy()
         return targets.kp[k].copy(), targets.kv[k].copy()
+
+    def _last_tick(self) -> int:
+        """Index in the step of the control tick that ran last (for the tick observers' properties)."""
+        if getattr(self, "_targets", None) is None or self._tick == 0:
+            raise RuntimeError("no control tick has run in this agent step yet")
+        return self._tick - 1
 
     def action_spec(self, physics):
         return specs.BoundedArray(shape=(12,), dtype=np.float64, minimum=ACTION_LOWER, maximum=ACTION_UPPER,

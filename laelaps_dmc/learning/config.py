@@ -263,8 +263,8 @@ class RunConfig:
 #: runs' config.json files say so, and their agents' READMEs give the flag.
 #: "default": what `python -m laelaps_dmc.train` runs when --preset is not given: sample_efficient for 12000 agent
 #: steps, evaluated every 1000 on 5 episodes, keeping in best_policy.pt the lowest-CoT actor that reached every goal:
-#: benchmarks/prior_weight.sh's trial, whose three seeds ended at CoT 0.84-0.90 with every goal reached in 12-17 min
-#: on one core (docs/results.md, "After the campaign"; the shipped agents/trot_energy is its seed 1).
+#: benchmarks/prior_weight.sh's trial, whose three seeds ended at CoT 0.84-0.90 with every goal reached in 17-21 min
+#: of training on one core (docs/results.md, "After the campaign"; the shipped agents/trot_energy is its seed 1).
 PRESETS: Dict[str, Dict[str, Any]] = {
     "paper": {},
     "sample_efficient": {"algo": "sac", "action_prior": "tuned", "actor_init_scale": 0.01, "actor_init_std": 0.1,
