@@ -82,10 +82,15 @@ CONFIGS: Dict[str, List[str]] = {
     # entropy coefficient pushes the policy away from the efficient corner. -36 = -3 per action dimension.
     "sac_lowent": ["--target_entropy", "-36"],
     "crossq_lowent": ["--algo", "crossq", "--target_entropy", "-36"],
+    # One (x0, y0, a) for all four legs (task argument leg_groups "same": 3 numbers, the space the tuned gait was
+    # searched in): the trot's symmetry as structure, no gait given; the lowest-CoT actor that reached every goal kept.
+    "sac_same": ["--task_kwargs", '{"leg_groups": "same"}', "--keep_best", "cost_of_transport"],
+    "crossq_same": ["--algo", "crossq", "--task_kwargs", '{"leg_groups": "same"}', "--keep_best",
+                    "cost_of_transport"],
 }
 #: The from-scratch race (--from_scratch): its configurations, and its own target (every goal at CoT <= 1.2).
 FROM_SCRATCH = ("paper_sac", "sac_coarse", "sac_lowent", "crossq_scratch", "crossq_coarse", "crossq_lowent",
-                "sac_utd2", "sac_utd2_coarse", "droq_scratch", "droq_coarse")
+                "sac_utd2", "sac_utd2_coarse", "droq_scratch", "droq_coarse", "sac_same", "crossq_same")
 FROM_SCRATCH_COT = 1.2
 EVAL_EPISODES = 5
 

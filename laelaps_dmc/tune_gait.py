@@ -48,14 +48,11 @@ from laelaps_dmc import cli, suite  # noqa: E402
 from laelaps_dmc.env import metrics
 from laelaps_dmc.env.robot import LEGS  # noqa: E402
 from laelaps_dmc.control.controller import (ACTION_LOWER_PER_LEG, ACTION_UPPER_PER_LEG, GAIN_LOWER,  # noqa: E402
-                                            GAIN_UPPER)
+                                            GAIN_UPPER, LEG_GROUPS, expand_groups)
 
-#: Legs (indices into LEGS = RF, RH, LF, LH) that share one (x0, y0, a) in each search space.
-SPACES = {
-    "same": ((0, 1, 2, 3),),
-    "diagonal": ((0, 3), (1, 2)),  # RF+LH (phase 0), RH+LF (phase T_step / 2)
-    "leg": ((0,), (1,), (2,), (3,)),
-}
+#: Legs (indices into LEGS = RF, RH, LF, LH) that share one (x0, y0, a) in each search space: the task argument
+#: `leg_groups`' groupings (`controller.LEG_GROUPS`), so a gait searched in one can be learned in it.
+SPACES = LEG_GROUPS
 PARAMS = ("x0", "y0", "a")
 
 def define_flags(fv: flags.FlagValues = flags.FLAGS) -> None:
@@ -96,11 +93,8 @@ def expand(params: np.ndarray, space: str, gains: bool = False) -> np.ndarray:
     then with `gains` the search vector's last four (Kp, Kv of the hips, Kp, Kv of the knees)."""
     groups = SPACES[space]
     params = np.asarray(params, float)
-    gait = params[:3 * len(groups)].reshape(len(groups), 3)
-    action = np.empty((4, 3))
-    for group, values in zip(groups, gait):
-        action[list(group)] = values
-    return np.concatenate([action.ravel(), params[3 * len(groups):]]) if gains else action.ravel()
+    action = expand_groups(params[:3 * len(groups)], groups)
+    return np.concatenate([action, params[3 * len(groups):]]) if gains else action
 
 
 def _bounds(space: str, gains: bool):

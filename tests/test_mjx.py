@@ -334,6 +334,7 @@ def test_train_with_the_mjx_backend(tmp_path):
 def test_options_only_the_mujoco_backend_runs_are_refused_by_name():
     from laelaps_dmc.mjx import model as mjx_model
     for kwargs, name in (({"push": 10.0}, "push"), ({"imu_noise": 1.0}, "imu_noise"),
-                         ({"privileged_state": True}, "privileged_state")):
+                         ({"privileged_state": True}, "privileged_state"),
+                         ({"swing_profile": "speed_matched"}, "swing_profile"), ({"leg_groups": "same"}, "leg_groups")):
         with pytest.raises(ValueError, match=f"{name}=.*MuJoCo backend only"):
             mjx_model.task_params("trot_energy", kwargs)

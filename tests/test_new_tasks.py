@@ -63,6 +63,35 @@ def test_new_tasks_are_listed_apart_from_the_papers():
     assert set(NEW_TASKS) <= set(suite.TASKS_BY_DOMAIN["laelaps"])
 
 
+# ------------------------------------------------------------------------------------------------- leg groups
+
+@pytest.mark.parametrize("task, groups, size", [("trot_energy", "same", 3), ("trot_energy", "diagonal", 6),
+                                                 ("trot_energy_gains", "same", 7), ("slope_trot_energy", "same", 3)])
+def test_a_grouped_action_walks_as_its_expansion_to_one_triple_per_leg(task, groups, size):
+    grouped = suite.load("laelaps", task, task_kwargs={"random": 3, "leg_groups": groups})
+    per_leg = suite.load("laelaps", task, task_kwargs={"random": 3})
+    spec = grouped.action_spec()
+    assert spec.shape == (size,) and spec.name.split("\t")[:3] == [
+        {"same": "RF+RH+LF+LH", "diagonal": "RF+LH"}[groups] + f"/{p}" for p in ("x0", "y0", "a")]
+    grouped.reset(), per_leg.reset()
+    rng = np.random.default_rng(0)
+    n = 3 * {"same": 1, "diagonal": 2}[groups]
+    for _ in range(3):  # random grouped actions, each expanded by hand: the same physics bit for bit
+        action = rng.uniform(spec.minimum, spec.maximum)
+        gait = action[:n].reshape(-1, 3)
+        legs = {"same": [0, 0, 0, 0], "diagonal": [0, 1, 1, 0]}[groups]  # RF, RH, LF, LH -> group
+        expanded = np.concatenate([np.concatenate([gait[g] for g in legs]), action[n:]])
+        a, b = grouped.step(action), per_leg.step(expanded)
+        np.testing.assert_array_equal(grouped.physics.data.qpos, per_leg.physics.data.qpos)
+        assert a.reward == b.reward
+        np.testing.assert_array_equal(grouped.task.last_action, per_leg.task.last_action)
+    # The nominal action in the grouped layout is the per-leg nominal's (on the slope: shifted with the incline).
+    nominal = controller.expand_groups(grouped.task.nominal_action[:n], controller.LEG_GROUPS[groups])
+    np.testing.assert_array_equal(nominal, per_leg.task.nominal_action[:12])
+    with pytest.raises(ValueError, match=rf"expected \({size},\): RF"):
+        grouped.step(np.zeros(12 if size != 12 else 3))
+
+
 # ------------------------------------------------------------------------------------------- trot_energy_gains
 
 
@@ -245,6 +274,7 @@ def test_rough_ground_fall_test_reads_the_local_height():
     ("trot_energy", {"randomize_masses": 0.1}, r"unknown task arguments \['randomize_masses'\].*randomize_mass"),
     ("trot_energy_gains", {"action_blend": 0.7}, r"action_blend=0.7 must be a duration in \[0, control_timestep"),
     ("trot_energy_gains", {"action_blend": 0.003}, r"action_blend=0.003 s must be a whole multiple of pv_timestep"),
+    ("trot_energy", {"leg_groups": "pairs"}, r"leg_groups='pairs' must be one of \['leg', 'diagonal', 'same'\]"),
 ])
 def test_bad_arguments_are_refused_with_the_value_and_the_range(task, kwargs, message):
     with pytest.raises(ValueError, match=message):

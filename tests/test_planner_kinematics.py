@@ -59,8 +59,9 @@ def test_diagonal_pairs_share_a_phase_half_a_period_apart():
     np.testing.assert_allclose(shifted[1][:, RH], y[:, RF], atol=1e-12)
 
 
-def test_velocities_are_the_time_derivative():
-    planner = TrotPlanner()
+@pytest.mark.parametrize("swing_profile", ["ellipse", "speed_matched"])
+def test_velocities_are_the_time_derivative(swing_profile):
+    planner = TrotPlanner(swing_profile=swing_profile)
     t = np.linspace(0.01, 0.99, 50)
     h = 1e-6
     x, y, xdot, ydot, _ = planner.toe_targets(t, X0, Y0, A)
@@ -70,9 +71,36 @@ def test_velocities_are_the_time_derivative():
     np.testing.assert_allclose(ydot, (yp - ym) / (2 * h), atol=1e-5)
 
 
+def test_speed_matched_swing_meets_the_stance_at_its_velocity():
+    ellipse, matched = TrotPlanner(), TrotPlanner(swing_profile="speed_matched")
+    v_st = 2 * A / ellipse.T_st
+    for dir_leg, sign in ((0, 1.0), (1, -1.0)):
+        planner = TrotPlanner(swing_profile="speed_matched", dir_leg=dir_leg)
+        for boundary in (0.5, 1.0, 1.5):  # RF's touchdown, liftoff, touchdown
+            before = planner.toe_targets(np.array(boundary - 1e-9), X0, Y0, A)
+            after = planner.toe_targets(np.array(boundary + 1e-9), X0, Y0, A)
+            for k in range(4):  # x, y and both velocities are continuous: no velocity step for Kv to act on
+                np.testing.assert_allclose(before[k], after[k], atol=1e-6)
+        np.testing.assert_allclose(planner.toe_targets(np.array(1e-9), X0, Y0, A)[2][RF], -sign * v_st)
+    # Eq. (4)'s swing steps by V_st at both ends; the speed-matched one has the same end points and clearance.
+    assert ellipse.toe_targets(np.array(1e-9), X0, Y0, A)[2][RF] == pytest.approx(0.0, abs=1e-6)
+    for t in (0.0, 0.25, 0.5 - 1e-9):
+        e, m = ellipse.toe_targets(np.array(t), X0, Y0, A), matched.toe_targets(np.array(t), X0, Y0, A)
+        assert m[0][RF] == pytest.approx(e[0][RF], abs=1e-8) and m[1][RF] == pytest.approx(e[1][RF], abs=1e-8)
+    t = np.linspace(0.0, 2.0, 2001)
+    stance = ~ellipse.toe_targets(t, X0, Y0, A)[4]
+    for k in range(4):  # the stance is eq. (5)'s in both
+        np.testing.assert_array_equal(matched.toe_targets(t, X0, Y0, A)[k][stance],
+                                      ellipse.toe_targets(t, X0, Y0, A)[k][stance])
+    # The toe overshoots backward by at most 0.096 v_st T_sw before it swings forward (the docstring's bound).
+    assert matched.toe_targets(t, X0, Y0, A)[0][:, RF].min() >= X0 - A - 0.0963 * v_st * matched.T_sw
+
+
 def test_bad_planner_parameters():
     with pytest.raises(ValueError, match="dir_leg=2"):
         TrotPlanner(dir_leg=2)
+    with pytest.raises(ValueError, match="swing_profile='bezier'.*speed_matched"):
+        TrotPlanner(swing_profile="bezier")
     with pytest.raises(ValueError, match="T_sw=0"):
         TrotPlanner(T_sw=0)
 

@@ -51,6 +51,40 @@ GAIN_ACTION_NAMES = ACTION_NAMES + GAIN_NAMES
 GAIN_ACTION_LOWER = np.concatenate([ACTION_LOWER, GAIN_LOWER])
 GAIN_ACTION_UPPER = np.concatenate([ACTION_UPPER, GAIN_UPPER])
 
+#: Legs that share one (x0, y0, a), by the indices of `LEGS` (task argument `leg_groups`; `tune_gait --space`
+#: searches the same groupings): "leg" is eq. (10), one triple per leg; "diagonal" one per trot pair (RF with LH
+#: at phase 0, RH with LF half a step later, as the planner pairs them); "same" one for all four legs.
+LEG_GROUPS = {"leg": ((0,), (1,), (2,), (3,)), "diagonal": ((0, 3), (1, 2)), "same": ((0, 1, 2, 3),)}
+
+
+def leg_groups(name: str):
+    """The leg index groups of a `LEG_GROUPS` name; ValueError naming the bad one and the valid ones."""
+    if name not in LEG_GROUPS:
+        raise ValueError(f"leg_groups={name!r} must be one of {list(LEG_GROUPS)}")
+    return LEG_GROUPS[name]
+
+
+def group_layout(groups):
+    """(lower, upper, names) of the gait part of an action whose legs share one (x0, y0, a) per group."""
+    names = tuple(f"{'+'.join(LEGS[i] for i in g)}/{p}" for g in groups for p in ("x0", "y0", "a"))
+    return np.tile(ACTION_LOWER_PER_LEG, len(groups)), np.tile(ACTION_UPPER_PER_LEG, len(groups)), names
+
+
+def expand_groups(gait, groups) -> np.ndarray:
+    """The eq. (10) action (12,) in `LEGS` order from one (x0, y0, a) per group (3 * len(groups),)."""
+    gait = np.asarray(gait, float).reshape(len(groups), 3)
+    action = np.empty((4, 3))
+    for group, values in zip(groups, gait):
+        action[list(group)] = values
+    return action.ravel()
+
+
+def reduce_to_groups(action, groups) -> np.ndarray:
+    """The (x0, y0, a) of each group's first leg from an eq. (10) action (12,): the inverse of `expand_groups` on
+    actions whose legs agree within each group."""
+    action = np.asarray(action, float).reshape(4, 3)
+    return np.concatenate([action[g[0]] for g in groups])
+
 
 def validate_action(action, lower=ACTION_LOWER, upper=ACTION_UPPER, names=ACTION_NAMES) -> np.ndarray:
     """Checks shape (len(names),) and finiteness (naming the bad entries) and clips to [lower, upper].
@@ -60,7 +94,8 @@ def validate_action(action, lower=ACTION_LOWER, upper=ACTION_UPPER, names=ACTION
     action = np.asarray(action, dtype=float)
     n = len(names)
     if action.shape != (n,):
-        layout = f"(x0, y0, a) for each of {LEGS}" + (", then " + ", ".join(names[12:]) if n > 12 else "")
+        layout = (f"(x0, y0, a) for each of {LEGS}" + (", then " + ", ".join(names[12:]) if n > 12 else "")
+                  if names[:12] == ACTION_NAMES else ", ".join(names))
         raise ValueError(f"action has shape {action.shape}; expected ({n},): {layout}")
     bad = ~np.isfinite(action)
     if bad.any():

@@ -10,7 +10,7 @@ import math
 from typing import Any, Dict, List, Mapping, Optional, Tuple
 
 from laelaps_dmc.env import pushes, rewards, scene
-from laelaps_dmc.control.controller import DEFAULT_KP, DEFAULT_KV
+from laelaps_dmc.control.controller import DEFAULT_KP, DEFAULT_KV, leg_groups
 from laelaps_dmc.control.planner import TrotPlanner
 from laelaps_dmc.env import randomization as randomization_lib
 from laelaps_dmc.env.randomization import DomainRandomization
@@ -107,6 +107,10 @@ class TaskConfig:
     the set-points stay continuous: a jump of Delta q is a torque step Kp Delta q, which the drives' torque limit
     clips (`laelaps_dmc.control.controller.TrotController`). A constant action is unaffected. A whole number of
     PV periods, at most the agent step."""
+    leg_groups: str = "leg"
+    """Which legs share one (x0, y0, a) of the action (`controller.LEG_GROUPS`): "leg", eq. (10)'s 12 numbers, one
+    triple per leg; "diagonal", one per trot pair (6 numbers); "same", one for all legs (3). A grouped action is
+    expanded to eq. (10)'s before the planner (`Trot.validate_action`); on a gains task the 4 gains follow it."""
     randomization: DomainRandomization = DomainRandomization()
     """Per-episode domain randomisation fractions (off by default); flat `randomize_*` keyword arguments in
     `from_kwargs` (`laelaps_dmc.env.randomization`)."""
@@ -153,6 +157,7 @@ class TaskConfig:
                              f"control_timestep={self.control_timestep}] s (0: a new action acts at once)")
         if self.action_blend:
             _whole_ratio("action_blend", self.action_blend, "pv_timestep", self.pv_timestep)
+        leg_groups(self.leg_groups)
         if self.observation_substeps % self.substeps_per_tick:
             raise ValueError(f"observation_period={self.observation_period} s must be a multiple of "
                              f"pv_timestep={self.pv_timestep} s so samples fall on control ticks")

@@ -27,9 +27,9 @@ from laelaps_dmc.env import metrics as metrics_lib
 from laelaps_dmc.env import privileged, pushes, rewards, scene
 from laelaps_dmc.env.arenas import Floor, TrottingArena
 from laelaps_dmc.env.config import IMU_NOISE, TaskConfig
-from laelaps_dmc.control.controller import (ACTION_LOWER, ACTION_NAMES, ACTION_UPPER, GAIN_ACTION_LOWER, GAIN_ACTION_NAMES,
-                                    GAIN_ACTION_UPPER, NOMINAL_LEG_ACTION, TrotController, per_actuator,
-                                    validate_action)
+from laelaps_dmc.control.controller import (ACTION_LOWER, ACTION_UPPER, GAIN_LOWER, GAIN_NAMES, GAIN_UPPER,
+                                    NOMINAL_LEG_ACTION, TrotController, expand_groups, group_layout, leg_groups,
+                                    per_actuator, reduce_to_groups, validate_action)
 from laelaps_dmc.control.energy import EnergyMeter
 from laelaps_dmc.env.robot import ACTUATOR_JOINT_TYPES, Laelaps, quat_to_rpy
 
@@ -63,13 +63,14 @@ class Trot(composer.Task):
         cfg = self._config
         self._controller = TrotController(cfg.gait, cfg.kp, cfg.kv, per_actuator("torque_limit"), cfg.pv_timestep,
                                           cfg.ticks_per_step, blend_ticks=cfg.blend_ticks)
+        self._groups = leg_groups(cfg.leg_groups)
         self._drivetrain_arrays = {k: per_actuator(k) for k in ("ratio", "torque_constant", "winding_resistance")}
         self._meter = self._make_meter(np.ones(8), np.ones(8))
         self._gain_factors = (np.ones(8), np.ones(8))  # domain randomisation's, per actuator
         self._perturbation_rng = np.random.default_rng(cfg.init_perturbation_seed)
         self._build_observables()
         self._metrics = types.MappingProxyType({})
-        self._action = self.nominal_action
+        self._action = self.full_nominal_action
         self._reward = 0.0
         self._failed = self._reached_goal = False
 
@@ -159,8 +160,21 @@ class Trot(composer.Task):
 
     @property
     def nominal_action(self) -> np.ndarray:
-        """A constant trotting action: `controller.NOMINAL_LEG_ACTION` (x0, y0, a) [m] on every leg."""
+        """A constant trotting action in the task's action layout (`full_nominal_action`, one triple per leg
+        group)."""
+        full = self.full_nominal_action
+        return np.concatenate([reduce_to_groups(full[:12], self._groups), full[12:]])
+
+    @property
+    def full_nominal_action(self) -> np.ndarray:
+        """The nominal action with one (x0, y0, a) per leg: `controller.NOMINAL_LEG_ACTION` [m] on every leg."""
         return np.tile(NOMINAL_LEG_ACTION, 4)
+
+    @property
+    def action_layout(self):
+        """(lower, upper, names) of the agent's action: one (x0, y0, a) per leg group (`config.leg_groups`; eq. 10's
+        12 numbers by default)."""
+        return group_layout(self._groups)
 
     @property
     def metrics(self):
@@ -172,7 +186,7 @@ class Trot(composer.Task):
 
     @property
     def last_action(self) -> np.ndarray:
-        """The (clipped) action of the current agent step."""
+        """The (clipped) action of the current agent step, one (x0, y0, a) per leg (a grouped action expanded)."""
         return self._action.copy()
 
     @property
@@ -203,8 +217,9 @@ class Trot(composer.Task):
         return self._tick - 1
 
     def action_spec(self, physics):
-        return specs.BoundedArray(shape=(12,), dtype=np.float64, minimum=ACTION_LOWER, maximum=ACTION_UPPER,
-                                  name="\t".join(ACTION_NAMES))
+        lower, upper, names = self.action_layout
+        return specs.BoundedArray(shape=lower.shape, dtype=np.float64, minimum=lower, maximum=upper,
+                                  name="\t".join(names))
 
     def get_reward_spec(self):
         return specs.Array(shape=(), dtype=np.float64, name="reward")
@@ -318,8 +333,11 @@ class Trot(composer.Task):
         return self._arena.track_position(physics, physics.bind(self._robot.trunk).xpos)
 
     def validate_action(self, action) -> np.ndarray:
-        """Checks shape and finiteness and clips to the action bounds (eq. 10 order)."""
-        return validate_action(action)
+        """Checks shape and finiteness, clips to the action bounds, and expands a grouped gait to eq. (10)'s one
+        (x0, y0, a) per leg (what follows the gait, e.g. `GainTrot`'s gains, is kept)."""
+        action = validate_action(action, *self.action_layout)
+        n = 3 * len(self._groups)
+        return np.concatenate([expand_groups(action[:n], self._groups), action[n:]])
 
     # --- one agent step ---------------------------------------------------------------------------------------------
     def before_step(self, physics, action, random_state):
@@ -417,8 +435,9 @@ GAIN_METRICS = metrics_lib.GAIN_METRICS
 
 
 class GainTrot(Trot):
-    """`Trot` whose action also sets the PV gains (the paper's future work): eq. (10)'s 12 numbers, then (Kp, Kv)
-    of the hips and (Kp, Kv) of the knees, 16 numbers within `controller.GAIN_ACTION_LOWER` / `_UPPER`.
+    """`Trot` whose action also sets the PV gains (the paper's future work): eq. (10)'s 12 numbers (or one triple
+    per leg group, `config.leg_groups`), then (Kp, Kv) of the hips and (Kp, Kv) of the knees, within
+    `controller.GAIN_ACTION_LOWER` / `_UPPER` (16 numbers per leg).
 
     The gains act from the step's first control tick to its last (or take over along `config.action_blend`,
     with the step's toe targets); each episode starts with `config.kp`, `config.kv`
@@ -427,20 +446,18 @@ class GainTrot(Trot):
 
     extra_metrics = GAIN_METRICS
 
-    def action_spec(self, physics):
-        return specs.BoundedArray(shape=(16,), dtype=np.float64, minimum=GAIN_ACTION_LOWER,
-                                  maximum=GAIN_ACTION_UPPER, name="\t".join(GAIN_ACTION_NAMES))
-
-    def validate_action(self, action) -> np.ndarray:
-        """Checks shape (16,) and finiteness and clips to the gait and gain bounds."""
-        return validate_action(action, GAIN_ACTION_LOWER, GAIN_ACTION_UPPER, GAIN_ACTION_NAMES)
+    @property
+    def action_layout(self):
+        """The gait's layout (`Trot.action_layout`), then the 4 gains within `controller.GAIN_LOWER` / `_UPPER`."""
+        lower, upper, names = super().action_layout
+        return np.concatenate([lower, GAIN_LOWER]), np.concatenate([upper, GAIN_UPPER]), names + GAIN_NAMES
 
     @property
-    def nominal_action(self) -> np.ndarray:
+    def full_nominal_action(self) -> np.ndarray:
         """The nominal gait with the task's configured gains (`config.kp`, `config.kv`), clipped to the bounds."""
         (kp_hip, kp_knee), (kv_hip, kv_knee) = self._config.kp, self._config.kv
-        gains = np.clip([kp_hip, kv_hip, kp_knee, kv_knee], GAIN_ACTION_LOWER[12:], GAIN_ACTION_UPPER[12:])
-        return np.concatenate([super().nominal_action, gains])
+        gains = np.clip([kp_hip, kv_hip, kp_knee, kv_knee], GAIN_LOWER, GAIN_UPPER)
+        return np.concatenate([super().full_nominal_action, gains])
 
     def initialize_episode(self, physics, random_state):
         (kp_hip, kp_knee), (kv_hip, kv_knee) = self._config.kp, self._config.kv
@@ -473,12 +490,12 @@ class SlopeTrot(Trot):
     extra_metrics = SLOPE_METRICS
 
     @property
-    def nominal_action(self) -> np.ndarray:
+    def full_nominal_action(self) -> np.ndarray:
         """The level-ground nominal gait with every ellipse centre moved by -h tan(theta) along the trunk's x
         (h: the home trunk height), clipped to the eq. (10) bounds: the trunk's weight then falls where it falls on
         level ground relative to the feet. Without the shift the level nominal tips over forward within 3-6 s at
         -5 to -7 deg (BUILD_NOTES.md, "Beyond the paper")."""
-        action = super().nominal_action.reshape(4, 3)
+        action = super().full_nominal_action.reshape(4, 3)
         action[:, 0] -= scene.home_height() * np.tan(self._arena.inclination)
         return np.clip(action.ravel(), ACTION_LOWER, ACTION_UPPER)
 

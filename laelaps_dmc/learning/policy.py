@@ -252,7 +252,13 @@ def make_policy(spec, env, seed: Optional[int] = None) -> PolicyFn:
         return constant_policy(spec[len(CONSTANT_PREFIX):], env)
     if isinstance(spec, (str, os.PathLike)) and os.fspath(spec).endswith(ONNX_SUFFIX):
         return onnx_policy(os.fspath(spec), env)
-    return load_policy(spec)
+    policy = load_policy(spec)
+    size = int(np.prod(env.action_spec().shape))
+    if policy.action_dim != size:  # e.g. trained with leg_groups: name the task arguments that give its action
+        trained = {k: v for k, v in (policy.config.get("task_kwargs") or {}).items() if k == "leg_groups"}
+        raise ValueError(f"policy {os.fspath(spec)} acts with {policy.action_dim} numbers, this task takes {size}"
+                         + (f"; it was trained with task arguments {trained}: pass them" if trained else ""))
+    return policy
 
 
 # ---------------------------------------------------------------------------------------- constant:PATH.json

@@ -150,6 +150,12 @@ def task_params(task_name: str, task_kwargs: Optional[Dict[str, Any]] = None, mo
     for name, off in (("push", 0.0), ("imu_noise", 0.0), ("privileged_state", False), ("action_blend", 0.0)):
         if getattr(config, name) != off:
             raise ValueError(f"the MJX backend does not run {name}={getattr(config, name)!r} (MuJoCo backend only)")
+    if config.leg_groups != "leg":
+        raise ValueError(f"the MJX backend takes eq. (10)'s action, one (x0, y0, a) per leg, not "
+                         f"leg_groups={config.leg_groups!r} (MuJoCo backend only)")
+    if config.gait.swing_profile != "ellipse":
+        raise ValueError(f"the MJX backend runs eq. (4)'s swing, not swing_profile={config.gait.swing_profile!r} "
+                         "(MuJoCo backend only)")
     if abs(config.physics_timestep - scene.timestep()) > 1e-12:
         raise ValueError(f"physics_timestep={config.physics_timestep} differs from assets/scene.xml's "
                          f"{scene.timestep()} s, which the MJX model uses")
