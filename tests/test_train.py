@@ -428,3 +428,20 @@ def test_a_training_physics_timestep_that_does_not_divide_the_pv_period_is_a_fla
     assert "Traceback" not in proc.stderr
     proc = _run("--logdir", str(tmp_path / "mjx"), "--backend", "mjx", "--train_physics_timestep", "0.0004", *TINY)
     assert proc.returncode == 2 and "train_physics_timestep" in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_a_run_on_a_grouped_action_ships_a_policy_of_that_size_that_asks_for_its_leg_groups(tmp_path):
+    """leg_groups "same": the actor acts with one (x0, y0, a); the evaluation refuses a per-leg task by name."""
+    from laelaps_dmc import evaluate
+    from laelaps_dmc.learning import policy as policy_lib
+    logdir = str(tmp_path / "run")
+    tiny = list(TINY)
+    tiny[tiny.index("--task_kwargs") + 1] = json.dumps({"time_limit": 5.0, "leg_groups": "same"})
+    proc = _run("--total_steps", "60", "--logdir", logdir, "--eval_every", "0", "--checkpoint_every", "1000", *tiny)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    path = os.path.join(logdir, "policy.pt")
+    assert load_policy(path).action_dim == 3
+    grouped = suite.load("laelaps", "trot_energy", task_kwargs={"random": 0, "leg_groups": "same"})
+    assert policy_lib.make_policy(path, grouped)(flatten_observation(grouped.reset().observation)).shape == (3,)
+    with pytest.raises(ValueError, match=r"acts with 3 numbers, this task takes 12.*'leg_groups': 'same'"):
+        evaluate.evaluate("trot_energy", path, episodes=1, task_kwargs={"time_limit": 1.0})
