@@ -21,6 +21,11 @@ the small initial yaw). The cost of a candidate is the mean over its episodes of
   * `--failure_cost` x (2 - min(dx, goal) / goal) otherwise (a fall, leaving the track or the time limit): always
     above `--failure_cost`, and lower the further the robot got, so CMA-ES still sees a slope among failures.
 
+With `--no_torque_limit` an episode in which any motor is at its torque limit on a control tick after the first
+gait cycle (`actuation.STEADY_AFTER`: the standing start saturates the motors at any gains) counts as failed too,
+whatever its distance: the search then finds the best constant that never clips in its steady trot (issue 27's
+"no torque limit hit"). Each episode's record carries the count (`steady_torque_limit_ticks`).
+
 The optimiser is CMA-ES from the `cma` package in coordinates scaled to [0, 1] per action bound (so one `--sigma0`
 suits all parameters), seeded by `--seed`: the same flags give the same search.
 
@@ -79,6 +84,8 @@ def define_flags(fv: flags.FlagValues = flags.FLAGS) -> None:
     flags.DEFINE_float("failure_cost", 5.0, "cost of an episode that misses the goal is failure_cost * "
                        "(2 - progress), progress = min(dx, goal) / goal in [0, 1]", flag_values=fv)
     flags.DEFINE_integer("seed", 0, "CMA-ES seed", flag_values=fv)
+    flags.DEFINE_boolean("no_torque_limit", False, "count an episode with a motor at its torque limit after the "
+                         "first gait cycle as failed (the best constant that never clips)", flag_values=fv)
     flags.DEFINE_integer("num_workers", 1, "processes that run episodes in parallel (results do not depend on it)",
                          flag_values=fv)
     flags.DEFINE_integer("runners_up", 5, "how many runners-up to print and store", flag_values=fv)
@@ -118,15 +125,37 @@ def from_unit(z: np.ndarray, space: str, gains: bool = False) -> np.ndarray:
 # --------------------------------------------------------------------------------------------------- episodes
 
 
-def run_episode(task: str, action: Sequence[float], seed: int, task_kwargs: Optional[dict] = None) -> Dict:
+class SteadyLimitCounter:
+    """Tick callback counting the control ticks after `actuation.STEADY_AFTER` with a motor at its torque limit."""
+
+    def __init__(self, env):
+        from laelaps_dmc.actuation import STEADY_AFTER
+        self._ctrl = env.physics.bind(env.task.robot.actuators)
+        self._limit = np.asarray(env.task.controller.torque_limit, float) - 1e-9  # the PV law clips at the limit
+        self._first_steady = int(np.floor(STEADY_AFTER / env.task.pv_timestep + 1e-9))  # ticks t <= STEADY_AFTER
+        self._tick, self.ticks = 0, 0
+
+    def __call__(self, physics):
+        self._tick += 1
+        if self._tick > self._first_steady and np.any(np.abs(self._ctrl.ctrl) >= self._limit):
+            self.ticks += 1
+
+
+def run_episode(task: str, action: Sequence[float], seed: int, task_kwargs: Optional[dict] = None,
+                count_limit_ticks: bool = False) -> Dict:
     """One episode of `task` (seed `seed`) under the constant `action`, run to its end (goal, fall, time limit).
 
     Returns plain data (`metrics.episode_record` names): distance [m], cost_of_transport (None when the robot did
-    not move forward), speed [m/s], success, fallen, steps, max_abs_yaw [rad], energy_total [J].
+    not move forward), speed [m/s], success, fallen, steps, max_abs_yaw [rad], energy_total [J]; with
+    `count_limit_ticks` also steady_torque_limit_ticks (`SteadyLimitCounter`).
     """
     env = suite.load("laelaps", task, task_kwargs={"random": int(seed), **(task_kwargs or {})})
     action = np.asarray(action, float)
     timestep = env.reset()
+    counter = None
+    if count_limit_ticks:
+        counter = SteadyLimitCounter(env)
+        env.add_tick_callback(counter)
     steps, episode_return = 0, 0.0
     while not timestep.last():
         timestep = env.step(action)
@@ -134,7 +163,10 @@ def run_episode(task: str, action: Sequence[float], seed: int, task_kwargs: Opti
         episode_return += float(timestep.reward)
     record = metrics.episode_record(env.task.metrics, episode_return, steps)
     keep = ("distance", "cost_of_transport", "speed", "success", "fallen", "steps", "max_abs_yaw", "energy_total")
-    return {"seed": int(seed), **{k: record[k] for k in keep}}
+    out = {"seed": int(seed), **{k: record[k] for k in keep}}
+    if counter is not None:
+        out["steady_torque_limit_ticks"] = counter.ticks
+    return out
 
 
 def _run_episode_job(job):
@@ -142,8 +174,10 @@ def _run_episode_job(job):
 
 
 def episode_cost(episode: Dict, goal: float, failure_cost: float) -> float:
-    """CoT if the episode reached the goal, else failure_cost * (2 - progress) (see the module docstring)."""
-    if episode["success"] and episode["cost_of_transport"] is not None:
+    """CoT if the episode reached the goal (and, where counted, never clipped in its steady trot), else
+    failure_cost * (2 - progress) (see the module docstring)."""
+    if episode["success"] and episode["cost_of_transport"] is not None \
+            and not episode.get("steady_torque_limit_ticks"):
         return float(episode["cost_of_transport"])
     progress = min(max(episode["distance"], 0.0), goal) / goal
     return float(failure_cost * (2.0 - progress))
@@ -152,7 +186,9 @@ def episode_cost(episode: Dict, goal: float, failure_cost: float) -> float:
 def summarise(action, episodes: List[Dict], goal: float, failure_cost: float) -> Dict:
     """A candidate's record: its action, per-episode results, cost (the search objective) and means."""
     cots = [e["cost_of_transport"] for e in episodes if e["success"] and e["cost_of_transport"] is not None]
+    counted = [e["steady_torque_limit_ticks"] for e in episodes if "steady_torque_limit_ticks" in e]
     return {
+        **({"steady_torque_limit_ticks": int(sum(counted))} if counted else {}),
         "action": [float(v) for v in action],
         "cost": float(np.mean([episode_cost(e, goal, failure_cost) for e in episodes])),
         "cost_of_transport": float(np.mean(cots)) if cots else None,  # over successful episodes only
@@ -251,7 +287,8 @@ def gait_document(best: Dict, runners_up: List[Dict], config: Dict, stats: Dict)
 def _evaluate_generation(candidates, config, log, pool, bar) -> List[Dict]:
     """Records of `candidates` (physical actions): from the log when known, else simulated (in `pool` if given)."""
     todo = [a for a in candidates if log.get(a) is None]
-    jobs = [(config["task"], a.tolist(), s, config["task_kwargs"]) for a in todo for s in config["seeds"]]
+    jobs = [(config["task"], a.tolist(), s, config["task_kwargs"], bool(config.get("no_torque_limit")))
+            for a in todo for s in config["seeds"]]
     if bar is not None:
         bar.update(len(candidates) * len(config["seeds"]) - len(jobs))
     mapper = pool.imap if pool is not None else map
@@ -386,8 +423,10 @@ def search_config(f) -> Dict:
             "seeds": list(range(f.episode_seed, f.episode_seed + f.episodes)), "popsize": f.popsize,
             "generations": f.generations, "sigma0": f.sigma0, "start": [float(v) for v in f.start],
             "failure_cost": f.failure_cost, "seed": f.seed, "goal_distance": _goal_distance(f.task, task_kwargs),
-            # Only a gains search has the key, so the logs of gait-only searches keep resuming.
-            **({"start_gains": _start_gains(f, task_kwargs)} if _has_gains(f.task) else {})}
+            # Only a gains search has the key, so the logs of gait-only searches keep resuming (the same for the
+            # torque-limit constraint).
+            **({"start_gains": _start_gains(f, task_kwargs)} if _has_gains(f.task) else {}),
+            **({"no_torque_limit": True} if f.no_torque_limit else {})}
 
 
 def run(f) -> int:

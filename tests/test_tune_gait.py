@@ -10,6 +10,7 @@ from absl import flags
 
 from laelaps_dmc import cli, tune_gait
 from laelaps_dmc.control.controller import ACTION_LOWER_PER_LEG, ACTION_UPPER_PER_LEG
+from laelaps_dmc.learning.action_prior import TUNED_GAINS_FILE
 
 #: 2 agent steps per episode: the tiny searches below cost a few seconds.
 SHORT = '{"time_limit": 1.0}'
@@ -51,6 +52,25 @@ def test_failures_cost_more_than_any_success_and_less_the_further_they_got():
     back = {"success": False, "cost_of_transport": None, "distance": -0.2}
     costs = [tune_gait.episode_cost(e, 4.0, 5.0) for e in (near, far, back)]
     assert 5.0 < costs[0] < costs[1] < costs[2] == 10.0
+
+
+def test_with_no_torque_limit_a_clipping_trot_is_a_failure_counted_as_actuation_counts_it():
+    from laelaps_dmc import actuation
+    gait = json.load(open(TUNED_GAINS_FILE))["action"]
+    soft = list(gait)
+    soft[13] = 45.0  # the hip Kv below which this gait's liftoff step no longer clips (BUILD_NOTES)
+    kwargs = {"time_limit": 3.0}
+    clipped = tune_gait.run_episode("trot_energy_gains", gait, 100, kwargs, count_limit_ticks=True)
+    clean = tune_gait.run_episode("trot_energy_gains", soft, 100, kwargs, count_limit_ticks=True)
+    summary, arrays, _ = actuation.run_episode("trot_energy_gains", "constant:" + TUNED_GAINS_FILE, 100,
+                                               kwargs)
+    steady = int((arrays["t"] > actuation.STEADY_AFTER + 1e-9).sum())
+    assert clipped["steady_torque_limit_ticks"] == round(summary["saturated_share_hip_steady"] * steady) > 0
+    assert clean["steady_torque_limit_ticks"] == 0
+    assert "steady_torque_limit_ticks" not in tune_gait.run_episode("trot_energy_gains", gait, 100, kwargs)
+    ok = {"success": True, "cost_of_transport": 0.7, "distance": 4.1}
+    assert tune_gait.episode_cost({**ok, "steady_torque_limit_ticks": 0}, 4.0, 5.0) == 0.7
+    assert tune_gait.episode_cost({**ok, "steady_torque_limit_ticks": 2}, 4.0, 5.0) == 5.0
 
 
 def test_tiny_search_is_deterministic_writes_strict_json_and_resumes(tmp_path, capsys):
