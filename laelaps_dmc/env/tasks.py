@@ -437,7 +437,7 @@ GAIN_METRICS = metrics_lib.GAIN_METRICS
 class GainTrot(Trot):
     """`Trot` whose action also sets the PV gains (the paper's future work): eq. (10)'s 12 numbers (or one triple
     per leg group, `config.leg_groups`), then (Kp, Kv) of the hips and (Kp, Kv) of the knees, within
-    `controller.GAIN_ACTION_LOWER` / `_UPPER` (16 numbers per leg).
+    `controller.GAIN_ACTION_LOWER` / `_UPPER` (16 numbers with one triple per leg).
 
     The gains act from the step's first control tick to its last (or take over along `config.action_blend`,
     with the step's toe targets); each episode starts with `config.kp`, `config.kv`
