@@ -268,6 +268,25 @@ def test_the_sample_efficient_preset_is_the_benchmarked_configuration():
     assert config("--total_steps", "500").total_steps == 500  # flags win over the default preset too
 
 
+
+def test_a_presets_task_arguments_merge_with_the_flags(monkeypatch):
+    from absl import flags
+    from laelaps_dmc import train
+    from laelaps_dmc.config import PRESETS
+    # A preset name the flag accepts (the enum is built at import), given task arguments for the test.
+    monkeypatch.setitem(PRESETS, "paper", {"task_kwargs": {"leg_groups": "same", "time_limit": 10.0}})
+
+    def config(*argv):
+        fv = flags.FlagValues()
+        train.define_flags(fv)
+        fv(["train", "--preset", "paper", *argv])
+        return train.config_from_flags(fv)[0]
+
+    assert config().task_kwargs == {"leg_groups": "same", "time_limit": 10.0}
+    assert config("--task_kwargs", '{"time_limit": 5.0, "w_en": 0.1}').task_kwargs == {
+        "leg_groups": "same", "time_limit": 5.0, "w_en": 0.1}
+
+
 @pytest.mark.parametrize("algo", ["sac", "crossq"])
 def test_prior_weight_pulls_the_deterministic_action_toward_the_prior(algo):
     from laelaps_dmc.learning import agent as agent_lib, learners

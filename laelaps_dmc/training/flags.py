@@ -70,8 +70,12 @@ def config_from_flags(fv: flags.FlagValues = flags.FLAGS):
     values["logdir"] = fv.logdir or ""
     explicit = {name for name in values if fv[name].present}
     # Explicit flags win over the preset, the preset over the algorithm's own defaults, those over the dataclass's.
-    preset = {k: v for k, v in config_lib.PRESETS.get(values["preset"], {}).items() if k not in explicit}
+    chosen = config_lib.PRESETS.get(values["preset"], {})
+    preset = {k: v for k, v in chosen.items() if k not in explicit}
     values.update(preset)
+    for name in _JSON_FIELDS:  # a preset's task arguments stay unless the flag names them: explicit keys win
+        if name in explicit and name in chosen:
+            values[name] = {**chosen[name], **values[name]}
     algo = {k: v for k, v in algorithm_defaults(values["algo"], explicit).items() if k not in preset}
     values.update(algo)
     if "frames_per_batch" not in explicit | set(preset) | set(algo):
