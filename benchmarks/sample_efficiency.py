@@ -87,10 +87,15 @@ CONFIGS: Dict[str, List[str]] = {
     "sac_same": ["--task_kwargs", '{"leg_groups": "same"}', "--keep_best", "cost_of_transport"],
     "crossq_same": ["--algo", "crossq", "--task_kwargs", '{"leg_groups": "same"}', "--keep_best",
                     "cost_of_transport"],
+    # sac_same with the corner's entropy as its target: -3 nats per action dimension, as sac_lowent (sac_same
+    # settles at its default -3 with alpha 0.28 and its gait short of the corner the tuned gait sits at).
+    "sac_same_lowent": ["--task_kwargs", '{"leg_groups": "same"}', "--keep_best", "cost_of_transport",
+                        "--target_entropy", "-9"],
 }
 #: The from-scratch race (--from_scratch): its configurations, and its own target (every goal at CoT <= 1.2).
 FROM_SCRATCH = ("paper_sac", "sac_coarse", "sac_lowent", "crossq_scratch", "crossq_coarse", "crossq_lowent",
-                "sac_utd2", "sac_utd2_coarse", "droq_scratch", "droq_coarse", "sac_same", "crossq_same")
+                "sac_utd2", "sac_utd2_coarse", "droq_scratch", "droq_coarse", "sac_same", "crossq_same",
+                "sac_same_lowent")
 FROM_SCRATCH_COT = 1.2
 EVAL_EPISODES = 5
 
