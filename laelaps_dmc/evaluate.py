@@ -81,13 +81,14 @@ def _free_joint_qposadr(physics) -> int:
 
 
 def episode_trace(env, result) -> Dict:
-    """Per-step values for the plots: time [s], trunk (x, y) [m], yaw [rad], actions [m], step energies [J]."""
+    """Per-step values for the plots: time [s], trunk (x, y) [m], yaw [rad], actions [m] as the planner took them
+    (clipped, a grouped action expanded to one (x0, y0, a) per leg: `Trot.validate_action`), step energies [J]."""
     adr = _free_joint_qposadr(env.physics)
     return {
         "time": result.times.tolist(),
         "trunk_xy": result.qpos[:, adr:adr + 2].tolist(),
         "yaw": quat_to_rpy(result.qpos[:, adr + 3:adr + 7])[:, 2].tolist(),
-        "actions": result.actions.tolist(),
+        "actions": [env.task.validate_action(a).tolist() for a in result.actions],
         "energy_mechanical": [float(m["step_energy_mechanical"]) for m in result.metrics],
         "energy_electrical": [float(m["step_energy_electrical"]) for m in result.metrics],
     }
@@ -283,7 +284,7 @@ def plot(results: List[Dict], path: str, action_low=None, action_high=None):
                          label=f"{label} {LEGS[leg]}" if i == 0 or leg == 0 else None)
             ax_a.plot(t[:-1], act[:, leg, 2], color=c, alpha=0.7)
     if action_low is not None:
-        lo, hi = np.asarray(action_low)[:12].reshape(4, 3)[0], np.asarray(action_high)[:12].reshape(4, 3)[0]
+        lo, hi = np.asarray(action_low)[:3], np.asarray(action_high)[:3]  # the first leg's (or group's) box
         ax_c.add_patch(plt.Rectangle((lo[0], lo[1]), hi[0] - lo[0], hi[1] - lo[1], fill=False, color="k"))
     # x0 spans a few millimetres at -0.1 m: few ticks, so their long labels do not run into each other
     ax_c.xaxis.set_major_locator(matplotlib.ticker.MaxNLocator(nbins=4))

@@ -445,3 +445,10 @@ def test_a_run_on_a_grouped_action_ships_a_policy_of_that_size_that_asks_for_its
     assert policy_lib.make_policy(path, grouped)(flatten_observation(grouped.reset().observation)).shape == (3,)
     with pytest.raises(ValueError, match=r"acts with 3 numbers, this task takes 12.*'leg_groups': 'same'"):
         evaluate.evaluate("trot_energy", path, episodes=1, task_kwargs={"time_limit": 1.0})
+    # Evaluated grouped, its trace holds the actions as the planner took them (one triple per leg) and plots.
+    report = evaluate.evaluate("trot_energy", path, episodes=1, task_kwargs={"time_limit": 1.0, "leg_groups": "same"})
+    actions = np.asarray(report["episodes"][0]["trace"]["actions"])
+    assert actions.shape[1] == 12 and np.all(actions.reshape(-1, 4, 3) == actions.reshape(-1, 4, 3)[:, :1])
+    spec = grouped.action_spec()
+    evaluate.plot([report], str(tmp_path / "evaluation.png"), spec.minimum, spec.maximum)
+    assert (tmp_path / "evaluation.png").stat().st_size > 0
