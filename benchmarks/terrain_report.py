@@ -175,8 +175,7 @@ def ship(row: Dict, rows: List[Dict], tuned_flat: Optional[float], agents_dir: s
     for file in ("config.json", "metrics.csv"):
         shutil.copy2(os.path.join(row["dir"], file), os.path.join(out, file))
     plot_training.plot(out, os.path.join(out, "learning_curve.png"), title=f"{AGENT_NAME}, seed {row['seed']}")
-    result = row["result"]
-    result = {**result, "label": AGENT_NAME}
+    result = {**row["result"], "label": AGENT_NAME}
     robustness.write_reports([result], out, f"python -m laelaps_dmc.evaluate --suite robustness --policy "
                                             f"agents/{AGENT_NAME}/policy.pt --output_dir agents/{AGENT_NAME}")
     onnx = os.path.join(out, "policy.onnx")
