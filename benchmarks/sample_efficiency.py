@@ -91,11 +91,16 @@ CONFIGS: Dict[str, List[str]] = {
     # settles at its default -3 with alpha 0.28 and its gait short of the corner the tuned gait sits at).
     "sac_same_lowent": ["--task_kwargs", '{"leg_groups": "same"}', "--keep_best", "cost_of_transport",
                         "--target_entropy", "-9"],
+    # sac_same_lowent trained on the energy_cot reward (task trot_cot: eq. (8) plus -w_cot E / (m g) per step, so an
+    # episode's return is linear in its CoT), evaluated on the same episodes: at the paper's w_en the eq. (9) energy
+    # term is 0.3 % of the return, too small to rank a CoT of 1 above one of 2 (docs/results.md, the w_en front).
+    "sac_same_cot": ["--task", "trot_cot", "--task_kwargs", '{"leg_groups": "same"}', "--keep_best",
+                     "cost_of_transport", "--target_entropy", "-9"],
 }
 #: The from-scratch race (--from_scratch): its configurations, and its own target (every goal at CoT <= 1.2).
 FROM_SCRATCH = ("paper_sac", "sac_coarse", "sac_lowent", "crossq_scratch", "crossq_coarse", "crossq_lowent",
                 "sac_utd2", "sac_utd2_coarse", "droq_scratch", "droq_coarse", "sac_same", "crossq_same",
-                "sac_same_lowent")
+                "sac_same_lowent", "sac_same_cot")
 FROM_SCRATCH_COT = 1.2
 EVAL_EPISODES = 5
 

@@ -66,6 +66,27 @@ def test_a_level_draws_each_kind_within_its_share_of_the_hardest_condition():
         assert d.randomization.friction == pytest.approx(0.15) and d.randomization.gains == pytest.approx(0.1)
 
 
+def test_min_share_draws_only_the_upper_sizes_of_a_level_both_ways_and_zero_keeps_the_old_draws():
+    rng = np.random.RandomState(3)
+    draws = [TerrainCurriculum(min_share=0.75).condition(1.0, rng) for _ in range(400)]
+    slopes = [d.slope for d in draws if d.kind == "slope"]
+    bumps = [d.amplitude for d in draws if d.kind == "rough"]
+    assert min(abs(x) for x in slopes) >= 6.0 - 1e-9 and max(abs(x) for x in slopes) <= 8.0
+    assert min(slopes) < -7.0 and max(slopes) > 7.0  # downhill and uphill both
+    assert min(bumps) >= 0.045 - 1e-12 and max(bumps) <= 0.06
+    # min_share 0 (the default) is the uniform draw of earlier runs, condition for condition, so a run started
+    # before the option resumes on the episodes it would have had.
+    a, b = np.random.RandomState(4), np.random.RandomState(4)
+    for _ in range(50):
+        x = TerrainCurriculum().condition(0.7, a)
+        kind, u = KINDS[int(b.randint(len(KINDS)))], float(b.uniform())
+        assert x.kind == kind
+        assert x.slope == pytest.approx(0.7 * 8.0 * (2 * u - 1) if kind == "slope" else 0.0, abs=1e-12)
+        assert x.amplitude == pytest.approx(0.7 * 0.06 * u if kind == "rough" else 0.0, abs=1e-12)
+    with pytest.raises(ValueError, match="min_share=1.5"):
+        _load(terrain_min_share=1.5)
+
+
 def test_the_level_moves_up_with_a_goal_and_down_without_one():
     c = TerrainCurriculum(step=0.1)
     assert c.next_level(0.5, True) == pytest.approx(0.6) and c.next_level(0.5, False) == pytest.approx(0.4)

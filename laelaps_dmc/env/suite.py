@@ -59,7 +59,8 @@ _TASKS = {
 }
 #: Task arguments of the terrain curriculum -> `TerrainCurriculum` fields.
 _CURRICULUM_KWARGS = {"terrain_start_level": "start_level", "terrain_step": "step", "terrain_max_slope": "max_slope",
-                      "terrain_max_amplitude": "max_amplitude", "terrain_max_push": "max_push"}
+                      "terrain_max_amplitude": "max_amplitude", "terrain_max_push": "max_push",
+                      "terrain_min_share": "min_share"}
 _ARENA_KWARGS = {Floor: (), Treadmill: ("belt_speed", "deck_length", "deck_width", "deck_height", "belt_speed_change",
                                         "belt_speed_interval"),
                  Slope: ("slope",), RoughFloor: ("amplitude", "correlation_length"), Terrain: ("correlation_length",)}

@@ -8,8 +8,8 @@ MuJoCo Playground's rough-terrain locomotion tasks do the same on heightfields. 
   * the arena (`Terrain`) is `RoughFloor`'s heightfield plus an incline through the spawn point, both redrawn in place
     at every episode start (no recompile), so one environment covers level ground, slopes and bumps;
   * the condition of an episode (`TerrainCurriculum.condition`): one kind drawn uniformly from slope, rough ground
-    and pushes, its size uniform up to the level's share of the benchmark's hardest (8 deg either way, 6 cm bumps,
-    10 N s pushes; `laelaps_dmc.robustness`), and domain randomisation at the level's share of the benchmark's
+    and pushes, its size uniform between `min_share` (0 by default) and 1 of the level's share of the benchmark's
+    hardest (8 deg either way, 6 cm bumps, 10 N s pushes; `laelaps_dmc.robustness`), and domain randomisation at the level's share of the benchmark's
     fractions on every episode;
   * the level ell in [0, 1] moves by `step` after every episode: up when the goal was reached, down otherwise (a
     fall, leaving the field or the time limit). Each environment keeps its own level, as each legged_gym robot does;
@@ -120,20 +120,28 @@ class TerrainCurriculum:
     """Level change after each episode (20 successes from level 0 to 1)."""
     start_level: float = 0.0
     """The level of the first episode."""
+    min_share: float = 0.0
+    """The smallest share of the level's largest size an episode draws: sizes are uniform in [min_share, 1] of it.
+    0 draws uniformly up to the largest, so at level 1 the benchmark's hardest sizes (6 cm, 8 deg) are the rarest;
+    legged_gym's levels each hold one size, which min_share 1 is."""
 
     def __post_init__(self):
         for name, high in (("max_slope", MAX_SLOPE_DEG), ("max_amplitude", 0.10), ("max_push", 100.0),
-                           ("step", 1.0), ("start_level", 1.0)):
+                           ("step", 1.0), ("start_level", 1.0), ("min_share", 1.0)):
             _check_number("TerrainCurriculum", name, getattr(self, name), 0.0, high)
 
     def condition(self, level: float, random_state) -> Condition:
         """The condition of an episode at `level`, drawn from `random_state` in a fixed order."""
         kind = KINDS[int(random_state.randint(len(KINDS)))]
-        size = float(random_state.uniform())  # the share of the level's largest size
+        u = float(random_state.uniform())  # one draw whatever min_share, so the draw order is fixed
+        lo = self.min_share
+        size = lo + (1.0 - lo) * u  # the share of the level's largest size
+        # A slope's sign and share from the same draw: 2u - 1 in [-1, 1], its magnitude lifted to [min_share, 1].
+        incline = math.copysign(lo + (1.0 - lo) * abs(2 * u - 1), 2 * u - 1)
         scaled = DomainRandomization(**{f.name: level * getattr(self.randomization, f.name)
                                         for f in dataclasses.fields(DomainRandomization)})
         return Condition(kind=kind,
-                         slope=level * self.max_slope * (2 * size - 1) if kind == "slope" else 0.0,
+                         slope=level * self.max_slope * incline if kind == "slope" else 0.0,
                          amplitude=level * self.max_amplitude * size if kind == "rough" else 0.0,
                          push=level * self.max_push * size if kind == "push" else 0.0, randomization=scaled)
 
