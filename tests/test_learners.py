@@ -268,6 +268,31 @@ def test_the_sample_efficient_preset_is_the_benchmarked_configuration():
     assert config("--total_steps", "500").total_steps == 500  # flags win over the default preset too
 
 
+def test_the_from_scratch_preset_is_the_race_configuration_that_earned_it():
+    sys.path.insert(0, os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "benchmarks"))
+    import argparse
+    import sample_efficiency
+    from absl import flags
+    from laelaps_dmc import config as config_lib, train
+
+    def config(*argv):
+        fv = flags.FlagValues()
+        train.define_flags(fv)
+        fv(["train", *argv])
+        return train.config_from_flags(fv)[0]
+
+    # The race's one-hour command of sac_same_cot (seed 0) against --preset from_scratch: every setting that defines
+    # what is learned, when it stops and which actor is kept is the same.
+    args = argparse.Namespace(logdir="/tmp/race", minutes=60, eval_minutes=5)
+    race = config(*sample_efficiency.command("sac_same_cot", 0, args)[3:])
+    preset = config("--preset", "from_scratch", "--seed", "0", "--logdir", "/tmp/race/sac_same_cot_seed0")
+    fields = config_lib.IDENTITY_FIELDS + ("total_steps", "max_train_seconds", "eval_every", "eval_every_seconds",
+                                           "eval_episodes", "keep_best")
+    assert config_lib.differences(race, preset, fields) == []
+    assert preset.task == "trot_cot" and preset.learner.action_prior == "box" and preset.learner.prior_weight == 0
+    assert config("--preset", "from_scratch", "--task", "trot_energy").task == "trot_energy"  # the comparison's runs
+
+
 
 def test_a_presets_task_arguments_merge_with_the_flags(monkeypatch):
     from absl import flags

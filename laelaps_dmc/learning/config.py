@@ -272,6 +272,16 @@ PRESETS: Dict[str, Dict[str, Any]] = {
 }
 PRESETS["default"] = {**PRESETS["sample_efficient"], "total_steps": 12_000, "eval_every": 1000, "eval_episodes": 5,
                       "keep_best": "cost_of_transport"}
+#: "from_scratch": the winner of the from-scratch race (`benchmarks/sample_efficiency.py --from_scratch`, its
+#: `sac_same_cot`; BUILD_NOTES.md, "From scratch"): the paper's SAC from a random actor with no action prior and no
+#: prior term, acting one (x0, y0, a) for all four legs (task argument leg_groups "same"), an entropy target of -3
+#: nats per action dimension, on trot_cot (eq. 8 plus the energy priced as the CoT prices it; eq. 9's energy term is
+#: 0.3 % of the return, docs/results.md), for one hour of training with 5 evaluation episodes every 5 minutes and the
+#: lowest-CoT actor that reached every goal kept. With --task the same recipe trains on another reward (the issue-25
+#: comparison of the paper's variants).
+PRESETS["from_scratch"] = {"task": "trot_cot", "task_kwargs": {"leg_groups": "same"}, "target_entropy": -9.0,
+                           "keep_best": "cost_of_transport", "total_steps": 10_000_000, "max_train_seconds": 3600.0,
+                           "eval_every": 0, "eval_every_seconds": 300.0, "eval_episodes": 5}
 #: The preset of a train command line without --preset (`laelaps_dmc.training.flags`); --preset paper (or an empty
 #: --preset=) is the paper's SAC, the dataclass defaults.
 DEFAULT_PRESET = "default"
