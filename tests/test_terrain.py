@@ -139,3 +139,20 @@ def test_a_training_run_resumes_at_the_level_it_reached(tmp_path):
     assert resumed["terrain_start_level"] == level and resumed["terrain_step"] == 0.1
     # The evaluation environment holds the hardest level fixed.
     assert build.env_arguments(cfg)["task_kwargs"]["terrain_step"] == 0.0
+
+
+def test_terrain_trot_cot_is_the_same_curriculum_with_the_cot_priced_reward():
+    from laelaps_dmc.training import build
+    kw = {"random": 7, "terrain_start_level": 0.9, "terrain_step": 0.0}
+    a = suite.load("laelaps", "terrain_trot_energy", task_kwargs=kw)
+    b = suite.load("laelaps", "terrain_trot_cot", task_kwargs=kw)
+    for _ in range(3):
+        a.reset(), b.reset()
+        assert a.task.condition == b.task.condition
+    ta, tb = a.step(a.task.nominal_action), b.step(b.task.nominal_action)
+    assert a.task.metrics["distance"] == b.task.metrics["distance"]  # the same physics
+    assert ta.reward != tb.reward and b.task.config.reward == "energy_cot"
+    # Its runs resume at their level and evaluate at the top, as terrain_trot_energy's do.
+    cfg = config_lib.RunConfig(task="terrain_trot_cot", logdir="/tmp/x")
+    assert build.evaluation_task_kwargs(cfg) == build.TERRAIN_EVALUATION
+    assert build.training_task_kwargs(cfg, terrain_level=0.4) == {"terrain_start_level": 0.4}

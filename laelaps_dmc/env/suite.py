@@ -20,7 +20,8 @@ Beyond the paper's comparison (`EXTRA_TASKS`: the treadmill and these), with tro
   * terrain_trot_energy   - a slope, bumps or pushes drawn per episode at a curriculum level that rises with the
                             goals reached, with domain randomisation (`terrain.Terrain`, `terrain.TerrainTrot`;
                             task arguments `terrain_start_level`, `terrain_step`, `terrain_max_slope`, ...);
-  * trot_cot, trot_cot_gains - trot_energy and trot_energy_gains with the `energy_cot` reward: each step's energy
+  * trot_cot, trot_cot_gains, terrain_trot_cot - trot_energy, trot_energy_gains and terrain_trot_energy with the
+                            `energy_cot` reward: each step's energy
                             priced as the CoT prices it, -w_cot E_tot / (m g), so that an episode's return is linear
                             in its CoT (`laelaps_dmc.env.rewards`).
 As in dm_control.suite, `ALL_TASKS` is every task, `BENCHMARKING + EXTRA_TASKS` (each task in exactly one of them).
@@ -56,7 +57,11 @@ _TASKS = {
     "terrain_trot_energy": _Entry("energy_total", Terrain, TerrainTrot),
     "trot_cot": _Entry("energy_cot", Floor, Trot),
     "trot_cot_gains": _Entry("energy_cot", Floor, GainTrot),
+    "terrain_trot_cot": _Entry("energy_cot", Terrain, TerrainTrot),
 }
+#: The tasks on the terrain curriculum (`TerrainTrot`): their training resumes at its level and their evaluations
+#: hold it at the top (`laelaps_dmc.training.build`).
+CURRICULUM_TASKS = tuple(name for name, entry in _TASKS.items() if entry.task is TerrainTrot)
 #: Task arguments of the terrain curriculum -> `TerrainCurriculum` fields.
 _CURRICULUM_KWARGS = {"terrain_start_level": "start_level", "terrain_step": "step", "terrain_max_slope": "max_slope",
                       "terrain_max_amplitude": "max_amplitude", "terrain_max_push": "max_push",
@@ -110,7 +115,7 @@ def build_task(task_name: str, **task_kwargs) -> Trot:
     curriculum_kwargs = {f: task_kwargs.pop(k) for k, f in _CURRICULUM_KWARGS.items() if k in task_kwargs}
     if curriculum_kwargs and entry.task is not TerrainTrot:
         raise ValueError(f"{sorted(k for k in _CURRICULUM_KWARGS if _CURRICULUM_KWARGS[k] in curriculum_kwargs)} "
-                         f"apply only to 'terrain_trot_energy', not {task_name!r}")
+                         f"apply only to {list(CURRICULUM_TASKS)}, not {task_name!r}")
     config = task_config(task_name, **task_kwargs)
     if entry.task is TerrainTrot:
         curriculum = TerrainCurriculum(**curriculum_kwargs)

@@ -43,14 +43,13 @@ def training_task_kwargs(cfg: RunConfig, terrain_level: Optional[float] = None) 
     kwargs = dict(cfg.task_kwargs)
     if cfg.train_physics_timestep:
         kwargs["physics_timestep"] = float(cfg.train_physics_timestep)
-    if terrain_level is not None and cfg.task == TERRAIN_TASK:
+    if terrain_level is not None and cfg.task in suite.CURRICULUM_TASKS:
         kwargs["terrain_start_level"] = float(terrain_level)
     return kwargs
 
 
-#: The curriculum task, and what its evaluations hold fixed: every condition at the hardest level (step 0: the
-#: evaluation episodes do not move the level, so evaluations compare).
-TERRAIN_TASK = "terrain_trot_energy"
+#: What the evaluations of a curriculum task (`suite.CURRICULUM_TASKS`) hold fixed: every condition at the hardest
+#: level (step 0: the evaluation episodes do not move the level, so evaluations compare).
 TERRAIN_EVALUATION = {"terrain_start_level": 1.0, "terrain_step": 0.0}
 
 
@@ -58,7 +57,7 @@ def evaluation_task_kwargs(cfg: RunConfig) -> Dict[str, Any]:
     """The task kwargs of the evaluation environment: the run's (at the task's own physics step); on the terrain
     curriculum at `TERRAIN_EVALUATION`, whatever level and step the training environments use."""
     kwargs = dict(cfg.task_kwargs)
-    if cfg.task == TERRAIN_TASK:
+    if cfg.task in suite.CURRICULUM_TASKS:
         kwargs.update(TERRAIN_EVALUATION)
     return kwargs
 
