@@ -15,6 +15,8 @@
 set -uo pipefail
 DIR=${1:?usage: bash benchmarks/terrain_agent.sh DIR  (outside the work tree)}
 STEPS=${STEPS:-60000}
+# The curriculum task: terrain_trot_energy (eq. 9) or terrain_trot_cot (the energy priced as the CoT prices it).
+TASK=${TASK:-terrain_trot_energy}
 # The task arguments (e.g. KWARGS='{"privileged_state": true, "imu_noise": 1.0, "terrain_min_share": 0.5}').
 KWARGS=${KWARGS:-'{"privileged_state": true, "imu_noise": 1.0}'}
 SEEDS=${SEEDS:-0 1 2}
@@ -25,7 +27,7 @@ for seed in $SEEDS; do
   RESUME=""
   [ -f "$D/checkpoint.pt" ] && RESUME="--resume"
   LOG="$DIR/terrain_seed$seed.log"
-  python -m laelaps_dmc.train --task terrain_trot_energy --seed "$seed" --logdir "$D" --total_steps "$STEPS" \
+  python -m laelaps_dmc.train --task "$TASK" --seed "$seed" --logdir "$D" --total_steps "$STEPS" \
       --task_kwargs "$KWARGS" --preset sample_efficient --prior_weight 0.1 \
       --keep_best return --eval_every 2000 --eval_episodes 5 --torch_threads 1 --noprogress $RESUME 2>&1 | tee -a "$LOG"
   # A run stopped by a signal exits 0 with its checkpoint written: stop here rather than start the next seed.
