@@ -9,8 +9,8 @@ MuJoCo Playground's rough-terrain locomotion tasks do the same on heightfields. 
     at every episode start (no recompile), so one environment covers level ground, slopes and bumps;
   * the condition of an episode (`TerrainCurriculum.condition`): one kind drawn uniformly from slope, rough ground
     and pushes, its size uniform between `min_share` (0 by default) and 1 of the level's share of the benchmark's
-    hardest (8 deg either way, 6 cm bumps, 10 N s pushes; `laelaps_dmc.robustness`), and domain randomisation at the level's share of the benchmark's
-    fractions on every episode;
+    hardest (8 deg either way, 6 cm bumps, 10 N s pushes; `laelaps_dmc.robustness`), and domain randomisation at
+    the level's share of the benchmark's fractions on every episode;
   * the level ell in [0, 1] moves by `step` after every episode: up when the goal was reached, down otherwise (a
     fall, leaving the field or the time limit). Each environment keeps its own level, as each legged_gym robot does;
     `start_level` sets where it begins (a resumed run passes its last level).
