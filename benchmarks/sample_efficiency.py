@@ -96,11 +96,15 @@ CONFIGS: Dict[str, List[str]] = {
     # term is 0.3 % of the return, too small to rank a CoT of 1 above one of 2 (docs/results.md, the w_en front).
     "sac_same_cot": ["--task", "trot_cot", "--task_kwargs", '{"leg_groups": "same"}', "--keep_best",
                      "cost_of_transport", "--target_entropy", "-9"],
+    # The same recipe with the PV gains in the action (trot_cot_gains: the shared gait and Kp, Kv of the hips and
+    # knees, 7 numbers, -3 nats each; issue 27's learner without a start at the gait-plus-gains).
+    "sac_same_cot_gains": ["--task", "trot_cot_gains", "--task_kwargs", '{"leg_groups": "same"}', "--keep_best",
+                           "cost_of_transport", "--target_entropy", "-21"],
 }
 #: The from-scratch race (--from_scratch): its configurations, and its own target (every goal at CoT <= 1.2).
 FROM_SCRATCH = ("paper_sac", "sac_coarse", "sac_lowent", "crossq_scratch", "crossq_coarse", "crossq_lowent",
                 "sac_utd2", "sac_utd2_coarse", "droq_scratch", "droq_coarse", "sac_same", "crossq_same",
-                "sac_same_lowent", "sac_same_cot")
+                "sac_same_lowent", "sac_same_cot", "sac_same_cot_gains")
 FROM_SCRATCH_COT = 1.2
 EVAL_EPISODES = 5
 
