@@ -57,8 +57,10 @@ def train(cfg: RunConfig, resume: bool = False, explicit: Sequence[str] = ()) ->
     _quiet_libraries()
     run = build_run(cfg, ckpt, saved_json)
     if run.counters["step"] >= cfg.total_steps or _TrainClock(run.counters).over(cfg.max_train_seconds):
-        print(f"{cfg.logdir}: already at step {run.counters['step']} >= --total_steps {cfg.total_steps}; nothing "
-              "to do", flush=True)
+        reason = (f"step {run.counters['step']} >= --total_steps {cfg.total_steps}"
+                  if run.counters["step"] >= cfg.total_steps
+                  else f"its training time is at --max_train_seconds {cfg.max_train_seconds:g}")
+        print(f"{cfg.logdir}: already done ({reason}); nothing to do", flush=True)
         run.checkpoint()
         run.log.close()
         return {**run.counters, "last_eval": run.stats["last_eval"]}
