@@ -58,6 +58,7 @@ def test_torchrl_specs(task):
 def test_new_tasks_are_listed_apart_from_the_papers():
     assert set(suite.EXTRA_TASKS) == {("laelaps", t) for t in ("treadmill_trot_energy", "terrain_trot_energy",
                                                                "trot_cot", "trot_cot_gains", "terrain_trot_cot",
+                                                               "treadmill_trot_cot",
                                                                *NEW_TASKS)}
     assert not set(suite.EXTRA_TASKS) & set(suite.BENCHMARKING)
     assert set(suite.EXTRA_TASKS) <= set(suite.ALL_TASKS)

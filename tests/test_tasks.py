@@ -217,7 +217,7 @@ def test_seeded_episodes_repeat():
 
 
 def test_suite_names():
-    assert ("laelaps", "trot_energy") in suite.ALL_TASKS and len(suite.ALL_TASKS) == 12
+    assert ("laelaps", "trot_energy") in suite.ALL_TASKS and len(suite.ALL_TASKS) == 13
     assert set(suite.BENCHMARKING) <= set(suite.ALL_TASKS)
     with pytest.raises(ValueError, match="valid tasks: .*trot_energy"):
         suite.load("laelaps", "gallop")

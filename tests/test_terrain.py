@@ -124,10 +124,12 @@ def test_a_training_run_resumes_at_the_level_it_reached(tmp_path):
     from laelaps_dmc.training import build
     logdir = str(tmp_path / "run")
     env = dict(os.environ, MUJOCO_GL="egl", PYTHONWARNINGS="ignore::DeprecationWarning")
+    # Half its episodes on the treadmill (no level: they leave it where the terrain episodes put it).
     cmd = [sys.executable, "-m", "laelaps_dmc.train", "--task", "terrain_trot_energy", "--logdir", logdir,
            "--task_kwargs", json.dumps({"time_limit": 3.0, "terrain_start_level": 0.5, "terrain_step": 0.1}),
            "--learning_starts", "50", "--buffer_size", "1000", "--eval_episodes", "1", "--eval_every", "0",
-           "--checkpoint_every", "1000", "--progress=false", "--total_steps", "40", "--preset", "paper"]
+           "--checkpoint_every", "1000", "--progress=false", "--total_steps", "40", "--preset", "paper",
+           "--treadmill_share", "0.5"]
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300, env=env)
     assert proc.returncode == 0, proc.stderr[-3000:]
     ckpt = torch.load(os.path.join(logdir, "checkpoint.pt"), weights_only=True)
@@ -135,6 +137,7 @@ def test_a_training_run_resumes_at_the_level_it_reached(tmp_path):
     # 3 s episodes cannot reach the 4 m goal: every episode moved the level down from 0.5.
     assert 0.0 <= level < 0.5
     cfg = config_lib.RunConfig.from_dict(json.load(open(os.path.join(logdir, "config.json"))))
+    assert cfg.treadmill_share == 0.5
     resumed = build.env_arguments(cfg, training=True, terrain_level=level)["task_kwargs"]
     assert resumed["terrain_start_level"] == level and resumed["terrain_step"] == 0.1
     # The evaluation environment holds the hardest level fixed.
@@ -156,3 +159,31 @@ def test_terrain_trot_cot_is_the_same_curriculum_with_the_cot_priced_reward():
     cfg = config_lib.RunConfig(task="terrain_trot_cot", logdir="/tmp/x")
     assert build.evaluation_task_kwargs(cfg) == build.TERRAIN_EVALUATION
     assert build.training_task_kwargs(cfg, terrain_level=0.4) == {"terrain_start_level": 0.4}
+
+
+def test_treadmill_episodes_mix_into_the_curriculum_reproducibly_with_the_same_specs():
+    from laelaps_dmc.learning import torchrl_env
+    kw = {"privileged_state": True, "time_limit": 1.0, "terrain_min_share": 0.5}
+    env = torchrl_env.make_env("terrain_trot_cot", 3, task_kwargs=kw, treadmill_share=0.3)
+    mixture = env.base_env
+
+    def episodes(seed, n=12):
+        env.set_seed(seed)
+        out = []
+        for _ in range(n):
+            td = env.rand_step(env.reset())
+            arena = type(mixture.composer_env.task.arena).__name__
+            level = float(td["next", "metrics", "terrain_level"])
+            out.append((mixture.current, arena, None if np.isnan(level) else level))
+        return out
+    a = episodes(5)
+    assert a == episodes(5) and a != episodes(6)
+    assert {x[:2] for x in a} == {(0, "Terrain"), (1, "Treadmill")}
+    assert all((level is None) == (i == 1) for i, _, level in a)  # a treadmill episode has no level
+    belt = mixture.envs[1].composer_env.task
+    assert belt.config.reward == "energy_cot" and belt.config.privileged_state  # the task's reward and arguments
+    assert env.observation_spec["observation"].shape == (90,)
+    with pytest.raises(ValueError, match="curriculum tasks"):
+        torchrl_env.make_env("trot_energy", 0, treadmill_share=0.3)
+    with pytest.raises(ValueError, match="treadmill_share"):
+        config_lib.RunConfig(task="terrain_trot_cot", treadmill_share=1.0)

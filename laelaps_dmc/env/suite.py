@@ -20,8 +20,8 @@ Beyond the paper's comparison (`EXTRA_TASKS`: the treadmill and these), with tro
   * terrain_trot_energy   - a slope, bumps or pushes drawn per episode at a curriculum level that rises with the
                             goals reached, with domain randomisation (`terrain.Terrain`, `terrain.TerrainTrot`;
                             task arguments `terrain_start_level`, `terrain_step`, `terrain_max_slope`, ...);
-  * trot_cot, trot_cot_gains, terrain_trot_cot - trot_energy, trot_energy_gains and terrain_trot_energy with the
-                            `energy_cot` reward: each step's energy
+  * trot_cot, trot_cot_gains, terrain_trot_cot, treadmill_trot_cot - trot_energy, trot_energy_gains,
+                            terrain_trot_energy and treadmill_trot_energy with the `energy_cot` reward: each step's energy
                             priced as the CoT prices it, -w_cot E_tot / (m g), so that an episode's return is linear
                             in its CoT (`laelaps_dmc.env.rewards`).
 As in dm_control.suite, `ALL_TASKS` is every task, `BENCHMARKING + EXTRA_TASKS` (each task in exactly one of them).
@@ -58,10 +58,29 @@ _TASKS = {
     "trot_cot": _Entry("energy_cot", Floor, Trot),
     "trot_cot_gains": _Entry("energy_cot", Floor, GainTrot),
     "terrain_trot_cot": _Entry("energy_cot", Terrain, TerrainTrot),
+    "treadmill_trot_cot": _Entry("energy_cot", Treadmill, Trot),
 }
 #: The tasks on the terrain curriculum (`TerrainTrot`): their training resumes at its level and their evaluations
 #: hold it at the top (`laelaps_dmc.training.build`).
 CURRICULUM_TASKS = tuple(name for name, entry in _TASKS.items() if entry.task is TerrainTrot)
+#: The changing treadmill a curriculum run's treadmill episodes use (`treadmill_companion`): the robustness
+#: benchmark's, belt 0.25 +- 0.10 m/s with a new speed every 5 s (`laelaps_dmc.robustness`).
+TREADMILL_EPISODE = {"belt_speed": 0.25, "belt_speed_change": 0.10, "belt_speed_interval": 5.0}
+
+
+def treadmill_companion(task_name: str, task_kwargs: Mapping[str, Any]):
+    """(task, task_kwargs) of the treadmill episodes mixed into a curriculum task's training (`RunConfig
+    .treadmill_share`): the treadmill task with the same reward, `TREADMILL_EPISODE`'s belt, and the curriculum
+    task's own arguments but those of its terrain (the curriculum's and the heightfield's)."""
+    if task_name not in CURRICULUM_TASKS:
+        raise ValueError(f"treadmill episodes mix into the curriculum tasks {list(CURRICULUM_TASKS)}, not "
+                         f"{task_name!r}")
+    reward = _TASKS[task_name].reward
+    name = next(n for n, e in _TASKS.items() if e.arena is Treadmill and e.reward == reward)
+    terrain_only = set(_CURRICULUM_KWARGS) | set(_ARENA_KWARGS[Terrain])
+    return name, {**{k: v for k, v in task_kwargs.items() if k not in terrain_only}, **TREADMILL_EPISODE}
+
+
 #: Task arguments of the terrain curriculum -> `TerrainCurriculum` fields.
 _CURRICULUM_KWARGS = {"terrain_start_level": "start_level", "terrain_step": "step", "terrain_max_slope": "max_slope",
                       "terrain_max_amplitude": "max_amplitude", "terrain_max_push": "max_push",

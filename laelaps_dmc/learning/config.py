@@ -161,6 +161,10 @@ class RunConfig:
     agent step cheaper (0.4 ms: 1.79x; BUILD_NOTES.md, "A coarser physics step for training?"); every evaluation,
     best_policy.pt's choice and the shipped numbers stay at the task's step, and the end of the run writes the
     transfer gap (transfer_gap.json: the final actor at both steps). pv_timestep must be a whole multiple of it."""
+    treadmill_share: float = 0.0
+    """On a terrain curriculum task (terrain_trot_energy, terrain_trot_cot): the share of training and evaluation
+    episodes run on the changing treadmill (belt 0.25 +- 0.10 m/s, the robustness benchmark's) instead, an arena the
+    curriculum's heightfield cannot be (`torchrl_env.EpisodeMixture`); 0: none."""
     num_envs: int = 1
     """Robots per MJX batch (--backend mjx); frames_per_batch must be a multiple of it."""
     async_collection: bool = False
@@ -205,6 +209,11 @@ class RunConfig:
                 raise ValueError(f"{name}={getattr(self, name)!r} must be a finite number of seconds >= 0")
         if self.backend not in BACKENDS:
             raise ValueError(f"backend={self.backend!r}; valid backends: {list(BACKENDS)}")
+        if not (isinstance(self.treadmill_share, (int, float)) and 0.0 <= self.treadmill_share < 1.0):
+            raise ValueError(f"treadmill_share={self.treadmill_share!r} must be a share in [0, 1)")
+        if self.backend == "mjx" and self.treadmill_share:
+            raise ValueError(f"treadmill_share={self.treadmill_share} needs backend='mujoco' (MJX runs the level-ground "
+                             "tasks)")
         if self.backend == "mjx" and self.train_physics_timestep:
             raise ValueError(f"train_physics_timestep={self.train_physics_timestep} needs backend='mujoco': the MJX "
                              "model keeps assets/scene.xml's step")
@@ -290,7 +299,7 @@ LEARNER_FIELDS = tuple(f.name for f in dataclasses.fields(LearnerConfig))
 RUN_FIELDS = tuple(f.name for f in dataclasses.fields(RunConfig) if f.name != "learner")
 #: Fields that define what a run learns: on --resume a different value is an error (the rest may change).
 IDENTITY_FIELDS = ("task", "seed", "task_kwargs", "environment_kwargs",
-                   "train_physics_timestep") + LEARNER_FIELDS
+                   "train_physics_timestep", "treadmill_share") + LEARNER_FIELDS
 
 
 def _plain(value):

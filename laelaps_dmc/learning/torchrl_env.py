@@ -22,13 +22,14 @@ Episode ends: a fall returns discount 0 -> `terminated`; the time limit and the 
 from __future__ import annotations
 
 import math
-from typing import Any, Mapping, Optional
+from typing import Any, Mapping, Optional, Sequence
 
 import numpy as np
 import torch
 from dm_control import composer
 from torchrl.data import Composite, Unbounded
-from torchrl.envs import (ActionScaling, CatTensors, Compose, DoubleToFloat, FlattenObservation, InitTracker, RewardSum,
+from torchrl.envs import (ActionScaling, CatTensors, Compose, DoubleToFloat, EnvBase, FlattenObservation, InitTracker,
+                          RewardSum,
                           StepCounter, TransformedEnv)
 from torchrl.envs.libs.dm_control import DMControlWrapper
 
@@ -57,9 +58,10 @@ class ComposerWrapper(DMControlWrapper):
       **kwargs: `DMControlWrapper` arguments (`device`, `from_pixels`, `frame_skip`, ...).
     """
 
-    def __init__(self, env=None, *, metrics: bool = True, **kwargs):
+    def __init__(self, env=None, *, metrics: bool = True, metric_keys: Optional[Sequence[str]] = None, **kwargs):
         self._with_metrics = bool(metrics)
         self._metric_keys = ()
+        self._fixed_metric_keys = None if metric_keys is None else tuple(metric_keys)  # NaN where the task has none
         super().__init__(env=env, **kwargs)
 
     def _check_kwargs(self, kwargs: dict):
@@ -91,7 +93,7 @@ class ComposerWrapper(DMControlWrapper):
         if not metrics:  # before the first episode the mapping is empty: a reset fills it with the zero metrics
             self.composer_env.reset()
             metrics = task.metrics
-        self._metric_keys = tuple(metrics)
+        self._metric_keys = tuple(metrics) if self._fixed_metric_keys is None else self._fixed_metric_keys
         self.observation_spec[METRICS_KEY] = Composite(
             {k: Unbounded(shape=(), dtype=torch.float32, device=self.device) for k in self._metric_keys},
             shape=(), device=self.device)
@@ -110,6 +112,66 @@ class ComposerWrapper(DMControlWrapper):
             out[METRICS_KEY] = {k: torch.tensor(float(metrics.get(k, math.nan)), dtype=torch.float32)
                                 for k in self._metric_keys}
         return out
+
+
+class EpisodeMixture(EnvBase):
+    """Several `ComposerWrapper`s with the same specs as one environment that draws, at each reset, which of them the
+    episode runs in (with probabilities `shares`, from its own seeded RandomState): a curriculum task's training
+    with some episodes on a treadmill, an arena the curriculum's heightfield cannot be (`make_env`'s
+    treadmill_share). `composer_env` is the current episode's; `_env` the first's (for the specs)."""
+
+    def __init__(self, envs: Sequence[ComposerWrapper], shares: Sequence[float], seed: Optional[int] = None):
+        if len(envs) != len(shares) or len(envs) < 2:
+            raise ValueError(f"EpisodeMixture needs two or more envs and one share each, got {len(envs)} and "
+                             f"{len(shares)}")
+        shares = np.asarray(shares, dtype=np.float64)
+        if np.any(shares < 0) or not math.isclose(float(shares.sum()), 1.0, rel_tol=1e-9):
+            raise ValueError(f"shares={shares.tolist()} must be >= 0 and sum to 1")
+        first = envs[0]
+        for e in envs[1:]:
+            for name in ("observation_spec", "action_spec", "reward_spec", "done_spec"):
+                if getattr(e, name) != getattr(first, name):
+                    raise ValueError(f"EpisodeMixture: the envs' {name}s differ")
+        super().__init__(device=first.device, batch_size=first.batch_size)
+        self._envs, self._shares = list(envs), shares
+        self._random = np.random.RandomState(seed)
+        self._current = 0
+        self.observation_spec = first.observation_spec.clone()
+        self.action_spec = first.action_spec.clone()
+        self.reward_spec = first.reward_spec.clone()
+        self.done_spec = first.done_spec.clone()
+
+    @property
+    def envs(self):
+        return tuple(self._envs)
+
+    @property
+    def current(self) -> int:
+        """The index of the current episode's env."""
+        return self._current
+
+    @property
+    def composer_env(self) -> composer.Environment:
+        return self._envs[self._current].composer_env
+
+    @property
+    def _env(self):
+        return self._envs[0]._env  # pylint: disable=protected-access
+
+    def _reset(self, tensordict=None, **kwargs):
+        self._current = int(self._random.choice(len(self._envs), p=self._shares))
+        return self._envs[self._current]._reset(tensordict, **kwargs)  # pylint: disable=protected-access
+
+    def _step(self, tensordict):
+        return self._envs[self._current]._step(tensordict)  # pylint: disable=protected-access
+
+    def _set_seed(self, seed: Optional[int]) -> None:
+        if seed is None:
+            return None
+        self._random = np.random.RandomState(int(seed) % (2**32))
+        for i, e in enumerate(self._envs):
+            e.set_seed(int(seed) + 7919 * i)  # each env its own stream; the first's is the seed itself
+        return None
 
 
 def observation_keys(env) -> tuple:
@@ -168,7 +230,7 @@ def transform_env(base_env: ComposerWrapper, prior=None) -> TransformedEnv:
 def make_env(task_name: str = "trot_energy", seed: Optional[int] = None, *,
              task_kwargs: Optional[Mapping[str, Any]] = None,
              environment_kwargs: Optional[Mapping[str, Any]] = None, device="cpu", metrics: bool = True,
-             action_prior=None, **wrapper_kwargs) -> TransformedEnv:
+             action_prior=None, treadmill_share: float = 0.0, **wrapper_kwargs) -> TransformedEnv:
     """A TorchRL env for `laelaps_dmc.suite` task `task_name` (module level, so worker processes can pickle it).
 
     Args:
@@ -178,14 +240,30 @@ def make_env(task_name: str = "trot_energy", seed: Optional[int] = None, *,
       device: where the output tensordicts live (the physics stays on the CPU).
       metrics: add `task.metrics` under `"metrics"`.
       action_prior: None (the policy's zero is the middle of the bounds) or the physical action [m] it maps to.
+      treadmill_share: on a curriculum task (`suite.CURRICULUM_TASKS`), the share of episodes run on the changing
+        treadmill instead (`suite.treadmill_companion`; an `EpisodeMixture`); 0: none.
       **wrapper_kwargs: more `ComposerWrapper` arguments (`from_pixels`, `render_kwargs`, ...).
     """
     task_kwargs = dict(task_kwargs or {})
     if seed is not None:
         task_kwargs.setdefault("random", int(seed) % (2**32))
     env = suite.load(suite.DOMAIN, task_name, task_kwargs=task_kwargs, environment_kwargs=environment_kwargs)
-    base = ComposerWrapper(env=env, device=device, metrics=metrics, **wrapper_kwargs)
-    return transform_env(base, action_prior)
+    if not treadmill_share:
+        return transform_env(ComposerWrapper(env=env, device=device, metrics=metrics, **wrapper_kwargs), action_prior)
+    if not 0.0 < treadmill_share < 1.0:
+        raise ValueError(f"treadmill_share={treadmill_share!r} must be in [0, 1)")
+    name, kwargs = suite.treadmill_companion(task_name, task_kwargs)
+    if seed is not None:
+        kwargs["random"] = (int(seed) + 7919) % (2**32)
+    belt = suite.load(suite.DOMAIN, name, task_kwargs=kwargs, environment_kwargs=environment_kwargs)
+    keys = None
+    if metrics:  # the curriculum's keys; a treadmill episode's terrain metrics are NaN
+        env.reset()
+        keys = tuple(env.task.metrics)
+    wrapped = [ComposerWrapper(env=e, device=device, metrics=metrics, metric_keys=keys, **wrapper_kwargs)
+               for e in (env, belt)]
+    mixture = EpisodeMixture(wrapped, [1.0 - treadmill_share, treadmill_share], seed=seed)
+    return transform_env(mixture, action_prior)
 
 
 def physical_action_bounds(env):

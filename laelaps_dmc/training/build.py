@@ -33,8 +33,13 @@ def env_arguments(cfg: RunConfig, training: bool = False, terrain_level: Optiona
         prior = action_prior.resolve(cfg.learner.action_prior, spec.minimum, spec.maximum, task.nominal_action)
     except (ValueError, FileNotFoundError) as e:
         raise cli.FlagError(f"--action_prior={cfg.learner.action_prior!r}: {e}") from None
+    if cfg.treadmill_share:
+        try:
+            suite.treadmill_companion(cfg.task, task_kwargs)
+        except ValueError as e:
+            raise cli.FlagError(f"--treadmill_share={cfg.treadmill_share}: {e}") from None
     return {"task_kwargs": task_kwargs, "environment_kwargs": cfg.environment_kwargs,
-            "action_prior": None if prior is None else prior.tolist()}
+            "action_prior": None if prior is None else prior.tolist(), "treadmill_share": float(cfg.treadmill_share)}
 
 
 def training_task_kwargs(cfg: RunConfig, terrain_level: Optional[float] = None) -> Dict[str, Any]:

@@ -6,6 +6,7 @@ Checkpoint format: BUILD_NOTES.md, "Training"; the helpers are `laelaps_dmc.lear
 
 from __future__ import annotations
 
+import math
 import os
 import time
 from typing import Any, Dict
@@ -79,7 +80,8 @@ class Run:
         keys = agent_lib.REPLAY_KEYS + tuple(k for k in agent_lib.OPTIONAL_REPLAY_KEYS if k in batch.keys(True))
         self.rb.extend(batch.select(*keys))
         level = run_log.last_episode_value(batch, "terrain_level")
-        if level is not None:  # the terrain curriculum's level, where a resumed run's collectors start
+        if level is not None and math.isfinite(level):  # the curriculum's level, where a resumed run starts (NaN: a
+            # treadmill episode of --treadmill_share, which has no level)
             self.stats["terrain_level"] = level
         for row in run_log.episode_records(batch):
             self.counters["episodes"] += 1
