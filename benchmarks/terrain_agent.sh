@@ -20,6 +20,8 @@ TASK=${TASK:-terrain_trot_energy}
 # The task arguments (e.g. KWARGS='{"privileged_state": true, "imu_noise": 1.0, "terrain_min_share": 0.5}').
 KWARGS=${KWARGS:-'{"privileged_state": true, "imu_noise": 1.0}'}
 SEEDS=${SEEDS:-0 1 2}
+# The share of episodes on the changing treadmill (train --treadmill_share; 0 = none, the first recipe).
+TREADMILL_SHARE=${TREADMILL_SHARE:-0}
 cd "$(dirname "$0")/.."
 export MUJOCO_GL=${MUJOCO_GL:-egl}
 for seed in $SEEDS; do
@@ -29,7 +31,8 @@ for seed in $SEEDS; do
   LOG="$DIR/terrain_seed$seed.log"
   python -m laelaps_dmc.train --task "$TASK" --seed "$seed" --logdir "$D" --total_steps "$STEPS" \
       --task_kwargs "$KWARGS" --preset sample_efficient --prior_weight 0.1 \
-      --keep_best return --eval_every 2000 --eval_episodes 5 --torch_threads 1 --noprogress $RESUME 2>&1 | tee -a "$LOG"
+      --keep_best return --eval_every 2000 --eval_episodes 5 --torch_threads 1 --noprogress \
+      --treadmill_share "$TREADMILL_SHARE" $RESUME 2>&1 | tee -a "$LOG"
   # A run stopped by a signal exits 0 with its checkpoint written: stop here rather than start the next seed.
   if tail -n 3 "$LOG" | grep -q "stopped by signal"; then
     echo "seed $seed was stopped before its last step; run this script again with the same DIR to resume it"
