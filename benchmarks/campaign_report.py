@@ -17,12 +17,20 @@ of docs/results.md, from the directories of `python -m laelaps_dmc.sweep` runs.
   benchmarks/prior_weight.sh), one or more sweep directories. With `--ship` and `--min_seeds` seeds at the paper's
   w_en, its median trot_energy run is shipped as `agents/trot_energy/` instead of the variants' (the campaign asks its
   target of the shipped trot_energy agent); the agent's README names the learner and its retrain flags.
+* `--from_scratch DIR[,DIR...]`: the four reward variants learned from a random actor with the from_scratch preset
+  (`benchmarks/from_scratch_variants.sh`, issue 25); `--from_scratch_paper DIR`: the paper's exact SAC from scratch
+  on trot and trot_energy (the same script with PAPER=1). Their section is the from-scratch Fig. 8b (the CoT per
+  variant over seeds, each run's convergence: its evaluation return flat over the last 20 % of its steps and every
+  goal reached in those evaluations, or stopped at its cap) and the paper's question answered: the energy term's
+  relative change of the CoT, trot_energy against trot over the seeds with a bootstrap interval, beside the
+  paper's -37 % (1.89 against 3.01) and the tuned constant gait.
 * Every row of every sweep goes into `agents/results.csv`: the sweep's columns plus `campaign` (variants, paper, w_en,
   keep_best or held), `eval_return_trend_last20` and `converged` (below). `--output DIR` (docs/results) gets
   fig8b_cot.png, w_en_front.png, trot_vs_trot_energy.png (paper Figs. 5-7 from a fresh evaluation of the shipped
   trot and trot_energy agents and the tuned gait on trot_energy) and tables.md, which docs/results.md quotes. The runs table says for each run whether its evaluation return was
   flat over the last 20 % of its steps (`convergence`), and a last table sets each run's first evaluation against
-  its last 20 % (what training changed).
+  its last 20 % (what training changed). Rows of a campaign not given in this call are kept from the existing
+  `--results_csv`, so a report over one part (e.g. `--from_scratch` alone) adds its rows without dropping the rest.
 
 Undefined values (a CoT when no episode moved forward) stay blank in the CSV and `n/a` in the tables, never NaN.
 """
@@ -86,12 +94,21 @@ def read_rows(logdir: str, campaign: str) -> List[Dict]:
     return rows
 
 
-def write_results_csv(path: str, rows: Sequence[Dict]) -> None:
+def write_results_csv(path: str, rows: Sequence[Dict], campaigns: Optional[Sequence[str]] = None) -> None:
+    """`rows` as the CSV at `path`, after the existing file's rows of every campaign not in `campaigns` (None: the
+    rows' own campaigns), so that a report over some parts keeps the others' rows; written atomically."""
     columns = (CAMPAIGN_COLUMN,) + sweep.RESULT_COLUMNS + ("eval_return_trend_last20", "converged")
+    given = set(campaigns if campaigns is not None else (r[CAMPAIGN_COLUMN] for r in rows))
+    kept = []
+    if os.path.exists(path):
+        with open(path, newline="") as f:
+            kept = [r for r in csv.DictReader(f) if r.get(CAMPAIGN_COLUMN) not in given]
     tmp = path + ".tmp"
     with open(tmp, "w", newline="") as f:
         writer = csv.DictWriter(f, fieldnames=columns)
         writer.writeheader()
+        for row in kept:
+            writer.writerow({k: row.get(k) or "" for k in columns})
         for row in rows:
             c = row.get("convergence") or {}
             cells = {**row, "eval_return_trend_last20": c.get("change"), "converged": c.get("converged")}
@@ -118,18 +135,23 @@ def _last_window(evals: Sequence[Dict]) -> List[Dict]:
 
 def convergence(trial_dir: str) -> Dict:
     """{"evaluations": n in the window, "change": the trend's change over the window / its mean return (None with
-    fewer than 3 evaluations), "converged": bool or None} from the run's eval rows in metrics.csv."""
+    fewer than 3 evaluations), "converged": bool or None, "every_goal": every evaluation of the window reached
+    every goal} from the run's eval rows in metrics.csv."""
     evals = _evaluations(trial_dir)
     if not evals:
-        return {"evaluations": 0, "change": None, "converged": None}
+        return {"evaluations": 0, "change": None, "converged": None, "every_goal": None}
     window = _last_window(evals)
+    # Every evaluation episode of the window reached the goal (the from-scratch criterion's second half).
+    successes = [e.get("success", np.nan) for e in window]
+    every_goal = bool(all(np.isfinite(successes)) and min(successes) >= 1.0)
     if len(window) < 3:
-        return {"evaluations": len(window), "change": None, "converged": None}
+        return {"evaluations": len(window), "change": None, "converged": None, "every_goal": every_goal}
     x = np.array([e["step"] for e in window])
     y = np.array([e["return"] for e in window])
     slope = np.polyfit(x, y, 1)[0]
     change = float(slope * (x.max() - x.min()) / max(abs(y.mean()), 1e-9))
-    return {"evaluations": len(window), "change": change, "converged": abs(change) < CONVERGED_TOLERANCE}
+    return {"evaluations": len(window), "change": change, "converged": abs(change) < CONVERGED_TOLERANCE,
+            "every_goal": every_goal}
 
 
 def start_and_end(trial_dir: str) -> Optional[Dict]:
@@ -460,6 +482,74 @@ def w_en_table(groups: Dict[float, List[Dict]]) -> str:
     return "\n".join(lines)
 
 
+#: The paper's answer to "what does the energy term do" (section 4): trot_energy's CoT against trot's, 1.89 / 3.01.
+PAPER_ENERGY_CHANGE = PAPER_COT["trot_energy"] / PAPER_COT["trot"] - 1.0
+
+
+def _from_scratch_converged(row: Dict) -> str:
+    """A run's from-scratch convergence: the return flat over the last 20 % of its steps and every goal reached in
+    those evaluations; a run that is not both stopped at its cap (the minutes say which)."""
+    c = row.get("convergence") or {}
+    flat = c.get("converged")
+    cell = "yes" if flat and c.get("every_goal") else "no, stopped at the cap"
+    trend = "n/a" if c.get("change") is None else f"{100 * c['change']:+.0f} %"
+    goals = "every goal" if c.get("every_goal") else "not every goal"
+    return f"{cell} (trend {trend}, {goals}, {c.get('evaluations', 0)} evals)"
+
+
+def from_scratch_table(groups: Dict[str, List[Dict]]) -> str:
+    lines = ["| reward variant | runs (seeds) | minutes each | CoT over seeds | reached the goal | speed (m/s) | "
+             "max abs yaw (rad) | converged runs | paper CoT |", "|" + "---|" * 9]
+    for task, rows in groups.items():
+        minutes = sorted({round(r["train_seconds"] / 60) for r in rows})
+        converged = sum(bool((r.get("convergence") or {}).get("converged")
+                             and (r.get("convergence") or {}).get("every_goal")) for r in rows)
+        lines.append(
+            f"| {task} | {len(rows)} ({','.join(str(r['seed']) for r in rows)}) | {'/'.join(map(str, minutes))} | "
+            f"{_interval(over_seeds(rows, 'cost_of_transport'))} | {_interval(over_seeds(rows, 'success'), 0, True)} "
+            f"| {_interval(over_seeds(rows, 'speed'), 3)} | {_interval(over_seeds(rows, 'max_abs_yaw'), 3)} | "
+            f"{converged} of {len(rows)} | {PAPER_COT.get(task, '-')} |")
+    return "\n".join(lines)
+
+
+def energy_term_change(rows: Sequence[Dict]) -> Dict:
+    """trot_energy's mean CoT over trot's, minus 1, with the interval over the two sets of seeds."""
+    return statistics.relative_change_interval([r["cost_of_transport"] for r in rows if r["task"] == "trot"],
+                                               [r["cost_of_transport"] for r in rows if r["task"] == "trot_energy"])
+
+
+def from_scratch_section(rows: Sequence[Dict], paper_rows: Sequence[Dict], tuned: Dict) -> str:
+    """The from-scratch Fig. 8b (the from_scratch preset's four variants, the paper's SAC beside them), each run's
+    convergence, and the energy term's CoT change against the paper's."""
+    out = ["## From scratch: the reward variants learned from a random actor (issue 25)\n",
+           "Each run's final actor (`--final_policy best`: the lowest-CoT evaluation that reached every goal) on "
+           "the unseen episodes at 5 kHz; a run converged when its evaluation return is flat over the last 20 % of "
+           "its steps and every goal was reached in those evaluations, otherwise it stopped at its training cap.\n"]
+    for title, part in (("The from_scratch preset (`benchmarks/from_scratch_variants.sh`)", rows),
+                        ("The paper's SAC (`PAPER=1 benchmarks/from_scratch_variants.sh`)", paper_rows)):
+        if not part:
+            continue
+        groups = {t: [r for r in part if r["task"] == t] for t in VARIANTS}
+        groups = {t: g for t, g in groups.items() if g}
+        out.append(f"### {title}\n\n" + from_scratch_table(groups) + "\n")
+        change = energy_term_change(part)
+        answer = ("n/a (needs runs of both trot and trot_energy)" if change["mean"] is None else
+                  f"{_interval(change, 0, True)} ({change['n_reference']} trot and {change['n_treated']} "
+                  "trot_energy seeds)")
+        out.append(f"The energy term's change of the CoT, trot_energy against trot: **{answer}**; the paper: "
+                   f"{100 * PAPER_ENERGY_CHANGE:.0f} % ({PAPER_COT['trot_energy']} against {PAPER_COT['trot']}); "
+                   f"the tuned constant gait: CoT {tuned['cost_of_transport']:.2f}.\n")
+        out.append("| task | seed | minutes | CoT [95 % interval] | reached the goal | max abs yaw (rad) | "
+                   "converged |\n|" + "---|" * 7)
+        for r in part:
+            cot = _interval({"mean": r["cost_of_transport"], "low": r["cost_of_transport_low"],
+                             "high": r["cost_of_transport_high"]})
+            out.append(f"| {r['task']} | {r['seed']} | {r['train_seconds'] / 60:.0f} | {cot} | "
+                       f"{100 * r['success']:.0f} % | {r['max_abs_yaw']:.3f} | {_from_scratch_converged(r)} |")
+        out.append("")
+    return "\n".join(out)
+
+
 # --------------------------------------------------------------------------------------------------------- main
 
 def tuned_gait_reference() -> Dict:
@@ -474,9 +564,12 @@ def tuned_gait_reference() -> Dict:
 
 def report(args) -> int:
     parts = [(label, d) for label, d in (("variants", args.variants), ("paper", args.paper), ("w_en", args.w_en),
-                                         ("keep_best", args.keep_best), ("held", args.held)) if d]
+                                         ("keep_best", args.keep_best), ("held", args.held),
+                                         ("from_scratch", args.from_scratch),
+                                         ("from_scratch_paper", args.from_scratch_paper)) if d]
     if not parts:
-        raise SystemExit("give at least one of --variants, --paper, --w_en, --keep_best, --held (sweep directories)")
+        raise SystemExit("give at least one of --variants, --paper, --w_en, --keep_best, --held, --from_scratch, "
+                         "--from_scratch_paper (sweep directories)")
     # A part may span several sweep directories (comma-separated), e.g. a later seed run as a sweep of its own.
     rows_by_part = {label: [r for one in d.split(",") for r in read_rows(one, label)] for label, d in parts}
     all_rows = [r for label, _ in parts for r in rows_by_part[label]]
@@ -485,7 +578,7 @@ def report(args) -> int:
     held = [r for r in rows_by_part.get("held", []) if r["task"] == "trot_energy"
             and abs((PAPER_W_EN if r["w_en"] is None else r["w_en"]) - PAPER_W_EN) < 1e-12]  # None: the default
     os.makedirs(args.output, exist_ok=True)
-    write_results_csv(args.results_csv, all_rows)
+    write_results_csv(args.results_csv, all_rows, [label for label, _ in parts])
     tuned = tuned_gait_reference()
     sections = [f"# Campaign tables (written by `python benchmarks/campaign_report.py`)\n\n"
                 f"All runs: `{os.path.relpath(args.results_csv, ROOT)}` ({len(all_rows)} rows).\n"]
@@ -531,6 +624,9 @@ def report(args) -> int:
     if "held" in rows_by_part:
         sections.append("## Held near the prior (`--prior_weight`), the kept best actor\n\n"
                         + runs_table(rows_by_part["held"]) + "\n")
+    if "from_scratch" in rows_by_part or "from_scratch_paper" in rows_by_part:
+        sections.append(from_scratch_section(rows_by_part.get("from_scratch", []),
+                                             rows_by_part.get("from_scratch_paper", []), tuned))
     if "w_en" in rows_by_part:
         front = [r for r in rows_by_part["w_en"] if r["task"] == "trot_energy" and r["w_en"] is not None]
         algos = {(r["algo"], r["preset"]) for r in front}
@@ -564,6 +660,10 @@ def parse(argv=None):
     parser.add_argument("--held", help="sweep directories (comma-separated) of benchmarks/prior_weight.sh: the "
                         "learner held near the prior; with --ship its trot_energy median at the paper's w_en (given "
                         "--min_seeds seeds) is shipped as agents/trot_energy/")
+    parser.add_argument("--from_scratch", help="sweep directories (comma-separated) of "
+                        "benchmarks/from_scratch_variants.sh: the four reward variants from a random actor")
+    parser.add_argument("--from_scratch_paper", help="sweep directories (comma-separated) of "
+                        "PAPER=1 benchmarks/from_scratch_variants.sh: the paper's SAC from scratch")
     parser.add_argument("--ship", action="store_true", help="copy each variant's median seed to agents/<task>/")
     parser.add_argument("--ship_protocol", choices=("published", "trial"), default="published",
                         help="the shipped evaluation: the published protocol (laelaps_dmc.evaluate.PUBLISHED, "

@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Copies what the campaign has finished so far into the work tree, for committing as results arrive: each sweep's
-# results.csv and, of every evaluated trial, evaluation.json, metrics.csv, config.json, policy.pt and
+# results.csv and sweep.json (its settings: a later machine can resume the sweep from the snapshot, its evaluated
+# trials not rerun) and, of every evaluated trial, evaluation.json, metrics.csv, config.json, policy.pt and
 # best_policy.pt (no checkpoints or replay buffers).
 #
 #   bash benchmarks/campaign_snapshot.sh $HOME/campaign && git add benchmarks/results/campaign
@@ -12,6 +13,7 @@ for sweep in "$DIR"/*/; do
   [ -f "$sweep/results.csv" ] || continue
   mkdir -p "$OUT/$name"
   cp "$sweep/results.csv" "$OUT/$name/"
+  if [ -f "$sweep/sweep.json" ]; then cp "$sweep/sweep.json" "$OUT/$name/"; fi
   for trial in "$sweep"/trials/*/; do
     [ -f "$trial/evaluation.json" ] || continue
     dest="$OUT/$name/trials/$(basename "$trial")"

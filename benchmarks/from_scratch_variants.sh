@@ -10,20 +10,28 @@
 #   PATH=$HOME/venv/bin:$PATH nohup taskset -c 1 bash benchmarks/from_scratch_variants.sh $HOME/fs_variants > $HOME/fs_variants.log 2>&1 &
 #
 # `taskset -c N` makes Ray see one core, so the trials run one after another: 12 trials x ~65 min (the hour and its
-# evaluations) ~ 13 h on one core. Resumable: run it again with the same DIR.
+# evaluations) ~ 13 h on one core. Resumable: run it again with the same DIR. The sweep outlives a machine through
+# its snapshot in the repository (`bash benchmarks/campaign_snapshot.sh DIR`, committed as trials finish, in
+# benchmarks/results/campaign/from_scratch or from_scratch_paper): on a new machine, with no sweep in DIR yet, the
+# snapshot's settings and evaluated trials are copied in and the sweep resumes from them, rerunning none of them.
 set -uo pipefail
 DIR=${1:?usage: bash benchmarks/from_scratch_variants.sh DIR  (outside the work tree)}
 PAPER=${PAPER:-0}
 cd "$(dirname "$0")/.."
 export MUJOCO_GL=${MUJOCO_GL:-egl}
 if [ "$PAPER" = "1" ]; then
-  D="$DIR/paper"
+  D="$DIR/from_scratch_paper"
   ARGS=(--tasks trot,trot_energy --preset paper --task_kwargs '{}'
         --run_kwargs '{"max_train_seconds": 3600, "eval_every": 0, "eval_every_seconds": 300, "eval_episodes": 5, "keep_best": "cost_of_transport"}')
 else
   D="$DIR/from_scratch"
   ARGS=(--tasks trot,trot_energy,trot_mech_energy,trot_joint_accel --preset from_scratch
         --task_kwargs '{"leg_groups": "same"}')
+fi
+SNAPSHOT="benchmarks/results/campaign/$(basename "$D")"
+if [ ! -f "$D/sweep.json" ] && [ -f "$SNAPSHOT/sweep.json" ]; then
+  mkdir -p "$D" && cp -r "$SNAPSHOT/." "$D/"
+  echo "resuming the sweep from its snapshot $SNAPSHOT ($(ls "$SNAPSHOT/trials" 2>/dev/null | wc -l) evaluated trials)"
 fi
 if [ -f "$D/sweep.json" ]; then
   python -m laelaps_dmc.sweep --logdir "$D" --resume

@@ -108,6 +108,29 @@ def clustered_mean_interval(groups, confidence: float = DEFAULT_CONFIDENCE, resa
     return out
 
 
+def relative_change_interval(reference, treated, confidence: float = DEFAULT_CONFIDENCE,
+                             resamples: int = DEFAULT_RESAMPLES, seed: int = 0) -> Dict:
+    """mean(treated) / mean(reference) - 1 with its percentile-bootstrap interval, the two groups resampled
+    independently (two independent sets of runs, e.g. the seeds of two rewards; the paper's "-37 %" of the CoT is
+    such a change). {"mean", "low", "high", "n_reference", "n_treated", ...}; all None when either group has no
+    defined value or the reference's mean is not positive.
+    """
+    check_settings(confidence, resamples)
+    a, b = _finite_values(reference), _finite_values(treated)
+    out = {"mean": None, "low": None, "high": None, "n_reference": int(a.size), "n_treated": int(b.size),
+           "confidence": float(confidence), "method": "percentile bootstrap, groups resampled independently"}
+    if not (a.size and b.size) or a.mean() <= 0.0:
+        return out
+    out["mean"] = float(b.mean() / a.mean() - 1.0)
+    rng = np.random.default_rng(seed)
+    ma = a[rng.integers(0, a.size, size=(int(resamples), a.size))].mean(axis=1)
+    mb = b[rng.integers(0, b.size, size=(int(resamples), b.size))].mean(axis=1)
+    alpha = (1.0 - confidence) / 2.0
+    low, high = np.quantile(mb / ma - 1.0, [alpha, 1.0 - alpha])
+    out["low"], out["high"] = float(low), float(high)
+    return out
+
+
 def format_interval(stats: Dict, digits: int = 2, percent: bool = False) -> str:
     """`1.43 [1.06, 2.03]` (or `80 % [50 %, 100 %]`); `n/a` when undefined."""
     if stats.get("mean") is None:

@@ -131,6 +131,22 @@ def test_bootstrap_interval_is_seeded_deterministic_and_covers_the_mean():
         statistics.mean_interval([1.0, math.nan])
 
 
+def test_relative_change_interval_is_the_papers_kind_of_change():
+    # The paper's section-4 numbers as two groups of one run each: 1.89 / 3.01 - 1 = -37 %.
+    one = statistics.relative_change_interval([3.01], [1.89])
+    assert one["mean"] == pytest.approx(-0.372, abs=1e-3) and one["low"] == one["high"] == one["mean"]
+    ref, treated = [3.0, 3.4, 2.6], [1.9, 2.1, 1.7]
+    c = statistics.relative_change_interval(ref, treated, seed=0)
+    assert c == statistics.relative_change_interval(ref, treated, seed=0)
+    assert c["low"] < c["mean"] < c["high"] < 0.0 and (c["n_reference"], c["n_treated"]) == (3, 3)
+    # Worst and best resamples bound it: the lowest treated over the highest reference, and the other way round.
+    assert min(treated) / max(ref) - 1 <= c["low"] and c["high"] <= max(treated) / min(ref) - 1
+    assert statistics.relative_change_interval([], [1.0])["mean"] is None
+    assert statistics.relative_change_interval([None, 2.0], [3.0])["mean"] == pytest.approx(0.5)
+    with pytest.raises(ValueError, match="NaN"):
+        statistics.relative_change_interval([1.0, math.nan], [1.0])
+
+
 def test_cli_writes_strict_json_with_intervals_and_unique_labels(tmp_path, capsys):
     a, b = tmp_path / "run_a", tmp_path / "run_b"
     a.mkdir(), b.mkdir()

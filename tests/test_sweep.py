@@ -120,6 +120,50 @@ def test_campaign_report_ships_the_median_seed_and_writes_the_tables(swept, tmp_
         assert (out / name).stat().st_size > 10_000, name
 
 
+def test_a_from_scratch_report_adds_its_rows_and_keeps_the_other_campaigns(swept, tmp_path):
+    sys.path.insert(0, os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "benchmarks"))
+    import campaign_report
+    logdir, _ = swept
+    results_csv = tmp_path / "results.csv"
+    columns = ["campaign"] + list(sweep.RESULT_COLUMNS[:5])  # an older file with fewer columns
+    with open(results_csv, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(columns)
+        w.writerow(["variants", "trot_sac_seed0", "trot", "sac", "sample_efficient", "0"])
+        w.writerow(["from_scratch", "stale_row", "trot", "sac", "from_scratch", "9"])
+    args = campaign_report.parse(["--from_scratch", logdir, "--results_csv", str(results_csv),
+                                  "--output", str(tmp_path / "out")])
+    assert campaign_report.report(args) == 0
+    rows = list(csv.DictReader(open(results_csv)))
+    # the other campaign's row is kept, the part's stale row replaced by the sweep's trials
+    assert [(r["campaign"], r["trial"]) for r in rows] == [("variants", "trot_sac_seed0")] + [
+        ("from_scratch", name) for name in NAMES]
+    tables = (tmp_path / "out" / "tables.md").read_text()
+    assert "From scratch: the reward variants" in tables and "nan" not in tables.lower()
+    assert "n/a (needs runs of both trot and trot_energy)" in tables  # this sweep trained trot_energy only
+
+
+def test_the_from_scratch_section_answers_the_papers_question_with_an_interval():
+    sys.path.insert(0, os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "benchmarks"))
+    import campaign_report
+
+    def row(task, seed, cot, converged=True, every_goal=True):
+        return {"task": task, "seed": seed, "cost_of_transport": cot, "cost_of_transport_low": cot - 0.05,
+                "cost_of_transport_high": cot + 0.05, "success": 1.0, "speed": 0.35, "max_abs_yaw": 0.05,
+                "train_seconds": 3600.0, "convergence": {"evaluations": 3, "change": 0.01 if converged else 0.3,
+                                                         "converged": converged, "every_goal": every_goal}}
+    rows = [row("trot", 0, 2.0), row("trot", 1, 2.4, converged=False), row("trot", 2, 1.6),
+            row("trot_energy", 0, 1.0), row("trot_energy", 1, 1.2), row("trot_energy", 2, 1.4, every_goal=False)]
+    text = campaign_report.from_scratch_section(rows, [], {"cost_of_transport": 0.90})
+    change = campaign_report.energy_term_change(rows)
+    assert change["mean"] == pytest.approx(1.2 / 2.0 - 1.0) and change["low"] < change["mean"] < change["high"]
+    assert f"**{campaign_report._interval(change, 0, True)} (3 trot and 3 trot_energy seeds)**" in text
+    assert "the paper: -37 % (1.89 against 3.01)" in text and "CoT 0.90" in text
+    assert "| trot | 3 (0,1,2) | 60 | 2.00 [" in text and "| 2 of 3 |" in text  # seed 1 not flat
+    assert text.count("no, stopped at the cap") == 2  # trot seed 1 (not flat), trot_energy seed 2 (a missed goal)
+    assert "The paper's SAC" not in text  # no paper rows given
+
+
 def test_gains_report_sets_the_seeds_against_their_constant_and_ships_the_median_with_its_actuation(swept, tmp_path):
     root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
     sys.path.insert(0, os.path.join(root, "benchmarks"))
