@@ -449,14 +449,20 @@ def variants_table(groups: Dict[str, List[Dict]]) -> str:
     lines = ["| reward variant | runs (seeds) | algorithm | steps | CoT | reached the goal | speed (m/s) | "
              "max abs yaw (rad) | paper CoT |", "|" + "---|" * 9]
     for task, rows in groups.items():
-        seeds = ",".join(str(r["seed"]) for r in rows)
         steps = sorted({int(r["steps"]) for r in rows})
-        lines.append(
-            f"| {task} | {len(rows)} ({seeds}) | {group_label(rows[0])} | {'/'.join(map(str, steps))} | "
-            f"{_interval(over_seeds(rows, 'cost_of_transport'))} | {_interval(over_seeds(rows, 'success'), 0, True)} "
-            f"| {_interval(over_seeds(rows, 'speed'), 3)} | {_interval(over_seeds(rows, 'max_abs_yaw'), 3)} | "
-            f"{PAPER_COT.get(task, '-')} |")
+        lines.append(f"| {task} | {_seeds_cell(rows)} | {group_label(rows[0])} | {'/'.join(map(str, steps))} | "
+                     f"{_over_seeds_cells(rows)} | {PAPER_COT.get(task, '-')} |")
     return "\n".join(lines)
+
+
+def _seeds_cell(rows: Sequence[Dict]) -> str:
+    return f"{len(rows)} ({','.join(str(r['seed']) for r in rows)})"
+
+
+def _over_seeds_cells(rows: Sequence[Dict]) -> str:
+    """CoT | reached the goal | speed | max abs yaw: each the mean over the runs with its interval."""
+    return (f"{_interval(over_seeds(rows, 'cost_of_transport'))} | {_interval(over_seeds(rows, 'success'), 0, True)} "
+            f"| {_interval(over_seeds(rows, 'speed'), 3)} | {_interval(over_seeds(rows, 'max_abs_yaw'), 3)}")
 
 
 def runs_table(rows: Sequence[Dict]) -> str:
@@ -504,11 +510,8 @@ def from_scratch_table(groups: Dict[str, List[Dict]]) -> str:
         minutes = sorted({round(r["train_seconds"] / 60) for r in rows})
         converged = sum(bool((r.get("convergence") or {}).get("converged")
                              and (r.get("convergence") or {}).get("every_goal")) for r in rows)
-        lines.append(
-            f"| {task} | {len(rows)} ({','.join(str(r['seed']) for r in rows)}) | {'/'.join(map(str, minutes))} | "
-            f"{_interval(over_seeds(rows, 'cost_of_transport'))} | {_interval(over_seeds(rows, 'success'), 0, True)} "
-            f"| {_interval(over_seeds(rows, 'speed'), 3)} | {_interval(over_seeds(rows, 'max_abs_yaw'), 3)} | "
-            f"{converged} of {len(rows)} | {PAPER_COT.get(task, '-')} |")
+        lines.append(f"| {task} | {_seeds_cell(rows)} | {'/'.join(map(str, minutes))} | {_over_seeds_cells(rows)} | "
+                     f"{converged} of {len(rows)} | {PAPER_COT.get(task, '-')} |")
     return "\n".join(lines)
 
 
