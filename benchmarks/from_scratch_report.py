@@ -15,6 +15,8 @@
   CoT <= 1.2, and the step and minute of the kept actor.
 * The verdict is the issue's, per seed: every goal of the 10 episodes at a mean CoT <= 1.2 (moonshot: <= 0.95),
   from an actor kept within 2 h of training. The median seed is the middle one by that CoT.
+* Every scored seed is a row of `--results_csv` (agents/results.csv; campaign `from_scratch_race`, the sweep's
+  columns, the kept actor's step and training seconds; rows of other campaigns kept), so the file has every run.
 * `--ship` writes agents/trot_energy_from_scratch/: policy.pt, config.json, metrics.csv, learning_curve.png,
   evaluation.json / report.md / evaluation.png and a README with the seeds' table, the evaluation command and the
   retrain command (`python -m laelaps_dmc.train --preset from_scratch --seed N`).
@@ -221,7 +223,8 @@ def ship(median: Dict, rows: List[Dict], agents_dir: str, task: str, results_dir
     with open(os.path.join(out, "README.md"), "w") as f:
         f.write(f"# trot_energy from scratch: SAC, {median['config_name']}, seed {median['seed']}\n\n"
                 f"The median of {len(rows)} seeds of the from-scratch race configuration `{median['config_name']}` "
-                f"(`benchmarks/sample_efficiency.py --from_scratch`): a random actor, no action prior, no prior "
+                f"(`benchmarks/sample_efficiency.py --from_scratch`; `python -m laelaps_dmc.train --preset "
+                f"from_scratch` is the same recipe): a random actor, no action prior, no prior "
                 f"term, trained on `{cfg.get('task')}` with task arguments `{json.dumps(task_kwargs)}` for "
                 f"{median['evaluations'][-1]['minutes']:.0f} training minutes on one core of the 2-core "
                 f"development machine.\n\n"
@@ -240,6 +243,30 @@ def ship(median: Dict, rows: List[Dict], agents_dir: str, task: str, results_dir
                 f"seed); the unseen episodes are seeds {FIRST_SEED}-{FIRST_SEED + EPISODES - 1}. Per-seed files: "
                 f"`{_relative(results_dir)}`.\n")
     return out
+
+
+#: agents/results.csv's campaign label of these runs (the others: benchmarks/campaign_report.py).
+CAMPAIGN = "from_scratch_race"
+
+
+def results_row(row: Dict, task: str) -> Dict:
+    """The seed as a row of agents/results.csv: the sweep's columns (sweeps.results.RESULT_COLUMNS) for the kept
+    actor's unseen evaluation, with the convergence of the run's evaluation return."""
+    import campaign_report  # benchmarks/, beside this script
+    s, ci, cfg, kept = row["result"]["summary"], row["result"]["ci95"], row["config"], row["race"]["kept"]
+    seeds = row["result"].get("seeds") or [FIRST_SEED + i for i in range(EPISODES)]
+    return {campaign_report.CAMPAIGN_COLUMN: CAMPAIGN, "trial": row["label"], "task": cfg.get("task"),
+            "algo": (cfg.get("learner") or {}).get("algo"), "preset": row["config_name"], "seed": row["seed"],
+            "w_en": (cfg.get("task_kwargs") or {}).get("w_en"), "total_steps": cfg.get("total_steps"),
+            "steps": kept["step"] if kept else None, "train_seconds": 60.0 * kept["minutes"] if kept else None,
+            "policy": POLICY_FILE, "eval_episodes": len(seeds), "eval_seeds": f"{seeds[0]}-{seeds[-1]}",
+            "cost_of_transport": s["cost_of_transport"]["mean"],
+            "cost_of_transport_low": ci["cost_of_transport"]["low"],
+            "cost_of_transport_high": ci["cost_of_transport"]["high"],
+            "cost_of_transport_episodes": s["cost_of_transport"].get("episodes"),
+            **{k: s[k]["mean"] for k in ("success", "speed", "max_abs_yaw", "distance", "fallen") if k in s},
+            "train_physics_timestep": cfg.get("train_physics_timestep") or None,
+            "convergence": campaign_report.convergence(row["dir"])}
 
 
 def report(args) -> int:
@@ -263,6 +290,9 @@ def report(args) -> int:
         rows.append(row)
     if not rows:
         raise SystemExit("no run has a kept actor yet")
+    if args.results_csv and not args.unfinished:
+        import campaign_report
+        campaign_report.write_results_csv(args.results_csv, [results_row(r, args.task) for r in rows], [CAMPAIGN])
     median = median_row(rows)
     met = sum(r["verdict"]["met"] for r in rows)
     text = [f"# From scratch: {args.config}, {len(rows)} seeds on 10 unseen episodes\n",
@@ -295,6 +325,8 @@ def parse(argv=None):
     parser.add_argument("--unfinished", action="store_true", help="also score runs still training (their "
                         "current best_policy.pt; never shipped, not cached)")
     parser.add_argument("--agents_dir", default=os.path.join(ROOT, "agents"))
+    parser.add_argument("--results_csv", default=os.path.join(ROOT, "agents", "results.csv"),
+                        help="every scored seed as a row (campaign from_scratch_race); '' to leave it alone")
     parser.add_argument("--results_dir", default=os.path.join(ROOT, "benchmarks", "results", "from_scratch", "same"),
                         help="where each seed's files and the report go")
     args = parser.parse_args(argv)

@@ -1,6 +1,7 @@
 """benchmarks/from_scratch_report.py: the race's reading of a run, which runs count, the issue's verdict per seed,
 the median, and the shipped agent's files and commands."""
 
+import csv
 import json
 import os
 import sys
@@ -91,9 +92,19 @@ def test_runs_count_at_their_budget_and_the_report_ships_the_median_with_its_com
         (d / "report.json").write_text(json.dumps([cached]))
         for name in ("config.json", "metrics.csv", "best_policy.pt"):
             (d.parent / name).write_bytes((runs / f"sac_same_cot_seed{seed}" / name).read_bytes())
+    results_csv = tmp_path / "results.csv"
+    results_csv.write_text("campaign,trial\nvariants,trot_sac_seed0\n")  # another campaign's row: kept
     args = ["--runs", str(runs), "--config", "sac_same_cot", "--results_dir", str(results),
-            "--agents_dir", str(agents), "--ship"]
+            "--agents_dir", str(agents), "--results_csv", str(results_csv), "--ship"]
     assert fsr.report(fsr.parse(args)) == 0
+    with open(results_csv, newline="") as f:
+        csv_rows = list(csv.DictReader(f))
+    assert [(r["campaign"], r["trial"]) for r in csv_rows] == [("variants", "trot_sac_seed0")] + [
+        ("from_scratch_race", f"sac_same_cot_seed{s}") for s in cots]
+    for r in csv_rows[1:]:  # each seed's unseen CoT and its kept actor's step (the 30-minute evaluation)
+        assert float(r["cost_of_transport"]) == cots[int(r["seed"])] and r["steps"] == "2000"
+        assert r["task"] == "trot_cot" and r["preset"] == "sac_same_cot" and r["eval_seeds"] == "100-100"
+        assert float(r["train_seconds"]) == 1800.0 and "nan" not in "".join(r.values()).lower()
     out = capsys.readouterr().out
     assert "met on 3 of 3 seeds; moonshot (<= 0.95) on 1" in out and "Shipped" in out
     agent = agents / fsr.AGENT_NAME
