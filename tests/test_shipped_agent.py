@@ -24,6 +24,19 @@ def _trained_on(folder):
     return config["task"], dict(config.get("task_kwargs") or {})
 
 
+#: Folder-name suffixes that say how an agent of the task before them was made (agents/trot_energy_from_scratch/: a
+#: trot_energy agent learned from a random actor, on trot_cot, the same physics and episodes).
+HOW_MADE = ("_from_scratch",)
+
+
+def _folder_task(folder):
+    """The suite task a folder names: the folder itself, or the task before a HOW_MADE suffix."""
+    for suffix in HOW_MADE:
+        if folder.endswith(suffix):
+            return folder[: -len(suffix)]
+    return folder
+
+
 def test_the_paper_task_has_a_shipped_agent():
     assert "trot_energy" in SHIPPED, SHIPPED
 
@@ -36,8 +49,8 @@ def test_shipped_policy_is_plain_data_and_trots(folder):
     task, task_kwargs = _trained_on(folder)
     env = suite.load("laelaps", task, task_kwargs={"random": 100, **task_kwargs})
     spec = env.action_spec()
-    # The folder's own task takes the same action (the name a user looks for is a task of the suite).
-    assert suite.load("laelaps", folder).action_spec().shape == spec.shape
+    # The task the folder names takes the same action (the name a user looks for is a task of the suite).
+    assert suite.load("laelaps", _folder_task(folder), task_kwargs=task_kwargs).action_spec().shape == spec.shape
     ts = env.reset()
     for _ in range(6):  # 3 s
         action = policy(ts.observation)
@@ -50,11 +63,11 @@ def test_shipped_policy_is_plain_data_and_trots(folder):
 
 @pytest.mark.parametrize("folder", SHIPPED)
 def test_shipped_evaluation_is_of_this_policy_and_finite(folder):
-    """The evaluation next to the policy was made on the task the agent was trained on, and every number in it is
-    finite or an explicit null (strict JSON: no NaN)."""
+    """The evaluation next to the policy was made on the task the agent was trained on or the one its folder names
+    (the same physics and episodes), and every number in it is finite or an explicit null (strict JSON: no NaN)."""
     with open(AGENTS / folder / "evaluation.json") as f:
         reports = json.loads(f.read(), parse_constant=lambda c: pytest.fail(f"{folder}: {c} in evaluation.json"))
     (report,) = reports
     task, _ = _trained_on(folder)
-    assert report["task"] == task
+    assert report["task"] in (task, _folder_task(folder))
     assert len(report["episodes"]) >= 10
