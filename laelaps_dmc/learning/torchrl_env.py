@@ -29,8 +29,7 @@ import torch
 from dm_control import composer
 from torchrl.data import Composite, Unbounded
 from torchrl.envs import (ActionScaling, CatTensors, Compose, DoubleToFloat, EnvBase, FlattenObservation, InitTracker,
-                          RewardSum,
-                          StepCounter, TransformedEnv)
+                          RewardSum, StepCounter, TransformedEnv)
 from torchrl.envs.libs.dm_control import DMControlWrapper
 
 from laelaps_dmc.learning import action_prior
@@ -114,6 +113,10 @@ class ComposerWrapper(DMControlWrapper):
         return out
 
 
+#: Seed offset between the environments of an `EpisodeMixture` (a prime, so their streams never coincide).
+MIXTURE_SEED_STRIDE = 7919
+
+
 class EpisodeMixture(EnvBase):
     """Several `ComposerWrapper`s with the same specs as one environment that draws, at each reset, which of them the
     episode runs in (with probabilities `shares`, from its own seeded RandomState): a curriculum task's training
@@ -170,7 +173,7 @@ class EpisodeMixture(EnvBase):
             return None
         self._random = np.random.RandomState(int(seed) % (2**32))
         for i, e in enumerate(self._envs):
-            e.set_seed(int(seed) + 7919 * i)  # each env its own stream; the first's is the seed itself
+            e.set_seed(int(seed) + MIXTURE_SEED_STRIDE * i)  # each env its own stream; the first's is the seed itself
         return None
 
 
@@ -254,7 +257,7 @@ def make_env(task_name: str = "trot_energy", seed: Optional[int] = None, *,
         raise ValueError(f"treadmill_share={treadmill_share!r} must be in [0, 1)")
     name, kwargs = suite.treadmill_companion(task_name, task_kwargs)
     if seed is not None:
-        kwargs["random"] = (int(seed) + 7919) % (2**32)
+        kwargs["random"] = (int(seed) + MIXTURE_SEED_STRIDE) % (2**32)
     belt = suite.load(suite.DOMAIN, name, task_kwargs=kwargs, environment_kwargs=environment_kwargs)
     keys = None
     if metrics:  # the curriculum's keys; a treadmill episode's terrain metrics are NaN
