@@ -13,7 +13,9 @@
 # makes Ray see one core, so the trials run one after another. TASK=trot_cot_gains runs the same learner on the
 # reward that prices the CoT (BUILD_NOTES, "A reward that prices the CoT"). BLEND=0.1 lets each new action take over
 # from the last along 0.1 s (task argument action_blend: continuous set-points at the step changes) and names the
-# sweep ${TASK}_blend0.1_held. Resumable: run it again with the same DIR and settings.
+# sweep ${TASK}_blend0.1_held. PRIOR=agents/tuned_gait_gains/no_clip_gait_local.json starts the learner at another
+# constant (here the best one that never clips, tune_gait --no_torque_limit) and adds the file's name to the sweep's
+# (${TASK}_blend0.1_no_clip_gait_local_held). Resumable: run it again with the same DIR and settings.
 set -uo pipefail
 DIR=${1:?usage: bash benchmarks/gains_learner.sh DIR  (outside the work tree)}
 STEPS=${STEPS:-12000}
@@ -21,13 +23,16 @@ SEEDS=${SEEDS:-0,1,2}
 TASK=${TASK:-trot_energy_gains}
 BLEND=${BLEND:-0}
 cd "$(dirname "$0")/.."
-PRIOR="$PWD/agents/tuned_gait_gains/gait.json"
+PRIOR=$(realpath "${PRIOR:-agents/tuned_gait_gains/gait.json}")
+[ -f "$PRIOR" ] || { echo "PRIOR=$PRIOR: no such file (a tune_gait JSON, e.g. agents/tuned_gait_gains/gait.json)" >&2; exit 2; }
+PRIOR_TAG=""
+[ "$(basename "$PRIOR")" != "gait.json" ] && PRIOR_TAG="_$(basename "$PRIOR" .json)"
 RUN="{\"eval_every\": 1000, \"eval_episodes\": 5, \"keep_best\": \"cost_of_transport\", \"prior_weight\": 0.4, \"action_prior\": \"$PRIOR\"}"
 export MUJOCO_GL=${MUJOCO_GL:-egl}
-D="$DIR/${TASK}_held"
+D="$DIR/${TASK}${PRIOR_TAG}_held"
 TASK_KWARGS="{}"
 if [ "$BLEND" != "0" ]; then
-  D="$DIR/${TASK}_blend${BLEND}_held"
+  D="$DIR/${TASK}_blend${BLEND}${PRIOR_TAG}_held"
   TASK_KWARGS="{\"action_blend\": $BLEND}"
 fi
 if [ -f "$D/sweep.json" ]; then

@@ -148,7 +148,7 @@ def test_energy_and_every_reward_variant_equal_the_numpy_ones():
                              params.torque_constant, params.resistance)
     np.testing.assert_allclose(got, (want.mechanical, want.electrical, want.joint_accel_integral), rtol=1e-12)
     assert set(lmjx.JAX_REWARDS) == set(rewards.REWARDS), "every registry variant needs a JAX twin"
-    weights = rewards.RewardWeights()
+    weights, fall_weights = rewards.RewardWeights(), rewards.RewardWeights(w_fall=50.0)
     reward_by_index = jax.jit(lmjx.reward_by_index)  # one compilation for every variant: the index is data
     for _ in range(20):
         record = rewards.StepRecord(e_act=rng.uniform(0, 200), e_el=rng.uniform(0, 100),
@@ -158,11 +158,12 @@ def test_energy_and_every_reward_variant_equal_the_numpy_ones():
                                     weight=rng.uniform(300, 500))
         jax_record = lmjx.Record(**{k: jnp.asarray(getattr(record, k)) for k in lmjx.Record._fields})
         for index, name in enumerate(lmjx.JAX_REWARD_NAMES):
-            reward, channels = rewards.get(name)(record, weights)
-            got_reward, got_channels = reward_by_index(jnp.asarray(index), jax_record, params.weights)
-            assert float(got_reward) == pytest.approx(reward, rel=1e-12, abs=1e-12), name
-            for channel, value in channels.items():
-                assert float(got_channels[channel]) == pytest.approx(value, rel=1e-12, abs=1e-12), (name, channel)
+            for w, jax_w in ((weights, params.weights), (fall_weights, {**params.weights, "w_fall": jnp.asarray(50.0)})):
+                reward, channels = rewards.get(name)(record, w)
+                got_reward, got_channels = reward_by_index(jnp.asarray(index), jax_record, jax_w)
+                assert float(got_reward) == pytest.approx(reward, rel=1e-12, abs=1e-12), name
+                for channel, value in channels.items():
+                    assert float(got_channels[channel]) == pytest.approx(value, rel=1e-12, abs=1e-12), (name, channel)
 
 
 def test_imu_from_the_free_joint_equals_the_mujoco_sensors():

@@ -52,6 +52,19 @@ def test_a_failed_step_earns_no_progress():
         assert ch["x"] == 0.0, name
 
 
+def test_a_fall_cost_is_paid_once_on_the_failing_step_by_every_variant():
+    priced = RewardWeights(w_fall=50.0)
+    for name in rewards.REWARDS:
+        fn = rewards.get(name)
+        plain, plain_ch = fn(dataclasses.replace(STEP, failed=True), W)
+        fallen, fallen_ch = fn(dataclasses.replace(STEP, failed=True), priced)
+        walking, walking_ch = fn(STEP, priced)
+        assert "fall" not in plain_ch, name  # w_fall 0: the paper's rewards, channels unchanged
+        assert fallen_ch["fall"] == -50.0 and fallen == pytest.approx(plain - 50.0), name
+        assert walking_ch["fall"] == 0.0 and walking == pytest.approx(fn(STEP, W)[0]), name
+        assert set(rewards.channels(name, priced)) == set(rewards.channels(name)) | {"fall"}, name
+
+
 def test_registry_names_and_channels():
     assert set(rewards.REWARDS) == {"energy_total", "energy_mechanical", "progress", "joint_accel", "energy_cot"}
     assert rewards.channels("energy_total") == ("x", "y", "energy")
@@ -60,7 +73,7 @@ def test_registry_names_and_channels():
         rewards.get("none")
 
 
-@pytest.mark.parametrize("field,value", [("w_en", -1.0), ("w_x", float("nan")), ("eps", 0.0)])
+@pytest.mark.parametrize("field,value", [("w_en", -1.0), ("w_x", float("nan")), ("eps", 0.0), ("w_fall", -5.0)])
 def test_bad_weights_are_refused(field, value):
     with pytest.raises(ValueError, match=field):
         RewardWeights(**{field: value})

@@ -299,3 +299,17 @@ def test_a_failing_step_earns_no_progress_reward():
     m = env.task.metrics
     assert ts.last() and m["fallen"] == 1.0 and ts.discount == 0.0
     assert m["reward_x"] == 0.0 and ts.reward < 5.0
+
+
+def test_a_fall_cost_is_paid_on_the_falling_step_only():
+    env = _env("treadmill_trot_energy", task_kwargs={"belt_speed": 2.0, "w_fall": 50.0})
+    assert "reward_fall" in env.task.metric_keys
+    paid = []
+    for _ in range(20):
+        ts = env.step(env.task.nominal_action)
+        m = env.task.metrics
+        paid.append(m["reward_fall"])
+        assert ts.reward == pytest.approx(sum(v for k, v in m.items() if k.startswith("reward_")))
+        if ts.last():
+            break
+    assert ts.last() and m["fallen"] == 1.0 and paid[-1] == -50.0 and not any(paid[:-1])

@@ -20,7 +20,12 @@ dx_ep / eps = 80 times that of the last, and the episode's energy term is no fun
 instead to -w_cot E_tot / (m g) over an episode: on an episode that covers distance d the return of the forward and
 energy terms is w_x d - w_cot CoT d, linear in the CoT (with w_cot = w_x / 2, positive while CoT < 2).
 A step that ends in a fall (or off the track) earns no progress reward: a robot thrown off a treadmill would
-otherwise collect the belt's travel.
+otherwise collect the belt's travel. With `w_fall` > 0 (beyond the paper; 0 by default) every variant also pays
+    rew_fall = -w_fall                              on the step that ends in a fall or off the track
+legged_gym's termination reward (`leggedrobotics/legged_gym`, `legged_gym/envs/base/legged_robot.py`,
+`_reward_termination`: paid on a reset that is not a time-out, times its `termination` scale). The episode's end
+already forfeits the value of the steps it would have run; w_fall prices a fall beyond that, where the rest of
+the episode is worth little (near the goal, or where the energy term outweighs the progress).
 
 To add a variant, write one function with this signature and add it to `REWARDS` (docs/extending.md).
 """
@@ -75,6 +80,8 @@ class RewardWeights:
       eps: keeps the energy term finite before the robot has moved, eps of eq. (7) [m] (0.05).
       w_cot: weight of `energy_cot`'s energy term [1/m] (17.5 = w_x / 2: beyond the paper, chosen so that a step's
         reward stays positive for a gait below CoT 2 and the 4 m episode's return is 35 (4 - 2 CoT)).
+      w_fall: the cost of the step that ends in a fall or off the track [reward units] (beyond the paper; 0: no
+        fall term and no `fall` channel).
     """
 
     w_x: float = 35.0
@@ -83,6 +90,7 @@ class RewardWeights:
     w_acc: float = 2.5e-7
     eps: float = 0.05
     w_cot: float = 17.5
+    w_fall: float = 0.0
 
     def __post_init__(self):
         for field in dataclasses.fields(self):
@@ -97,9 +105,13 @@ RewardFn = Callable[[StepRecord, RewardWeights], Tuple[float, Dict[str, float]]]
 
 
 def progress_terms(step: StepRecord, w: RewardWeights) -> Dict[str, float]:
-    """Eq. (8): {"x": rew_x, "y": rew_y}; rew_x is 0 on a step that ends in a failure."""
-    return {"x": 0.0 if step.failed else w.w_x * abs(step.dx),
-            "y": -w.w_y * (step.abs_y_now - step.abs_y_prev)}
+    """Eq. (8): {"x": rew_x, "y": rew_y}; rew_x is 0 on a step that ends in a failure. With w_fall > 0 also
+    {"fall": -w_fall on that step, else 0} (the module docstring)."""
+    terms = {"x": 0.0 if step.failed else w.w_x * abs(step.dx),
+             "y": -w.w_y * (step.abs_y_now - step.abs_y_prev)}
+    if w.w_fall > 0:
+        terms["fall"] = -w.w_fall if step.failed else 0.0
+    return terms
 
 
 def energy_per_distance(energy: float, step: StepRecord, w: RewardWeights) -> float:
@@ -163,6 +175,7 @@ def get(name: str) -> RewardFn:
         raise ValueError(f"unknown reward {name!r}; valid rewards: {sorted(REWARDS)}") from None
 
 
-def channels(name: str) -> Tuple[str, ...]:
-    """The channel names of reward `name` (from one call on an all-zero step: the functions are pure)."""
-    return tuple(get(name)(StepRecord(), RewardWeights())[1])
+def channels(name: str, weights: RewardWeights = RewardWeights()) -> Tuple[str, ...]:
+    """The channel names of reward `name` under `weights` (from one call on an all-zero step: the functions are
+    pure; `w_fall` > 0 adds the `fall` channel)."""
+    return tuple(get(name)(StepRecord(), weights)[1])

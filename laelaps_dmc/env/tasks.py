@@ -50,7 +50,8 @@ class Trot(composer.Task):
                  robot: Optional[Laelaps] = None):
         self._config = config if config is not None else TaskConfig()
         self._reward_fn = rewards.get(self._config.reward)
-        self._metric_keys = metrics_lib.task_metric_keys(rewards.channels(self._config.reward)) + tuple(
+        channels = rewards.channels(self._config.reward, self._config.weights)
+        self._metric_keys = metrics_lib.task_metric_keys(channels) + tuple(
             m.name for m in self.extra_metrics)
         self._arena = arena if arena is not None else Floor()
         self._robot = robot if robot is not None else Laelaps()

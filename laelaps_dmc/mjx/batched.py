@@ -144,7 +144,7 @@ class BatchedTrot:
     @property
     def metric_keys(self) -> Tuple[str, ...]:
         """`Trot.metric_keys` of the first environment's task (schema keys, then its reward's channels)."""
-        return metrics_lib.task_metric_keys(rewards.channels(self.config.reward))
+        return metrics_lib.task_metric_keys(rewards.channels(self.config.reward, self.config.weights))
 
     @property
     def observation_dim(self) -> int:

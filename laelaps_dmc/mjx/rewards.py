@@ -35,7 +35,10 @@ class Record(NamedTuple):
 
 
 def _progress_terms(r: Record, w):
-    return {"x": jnp.where(r.failed, 0.0, w["w_x"] * jnp.abs(r.dx)), "y": -w["w_y"] * (r.abs_y_now - r.abs_y_prev)}
+    # "fall" is always computed (w_fall is data here); it is 0 where w_fall is 0, and `Trot.metric_keys` names it
+    # only where w_fall > 0, as `rewards.progress_terms` does.
+    return {"x": jnp.where(r.failed, 0.0, w["w_x"] * jnp.abs(r.dx)), "y": -w["w_y"] * (r.abs_y_now - r.abs_y_prev),
+            "fall": jnp.where(r.failed, -w["w_fall"], 0.0)}
 
 
 def _energy_per_distance(energy, r: Record, w):
@@ -58,7 +61,8 @@ JAX_REWARDS = {
     "energy_cot": lambda r, w: _total({**_progress_terms(r, w), "energy": -w["w_cot"] * r.e_tot / r.weight}),
 }
 #: Every channel of every variant (a variant leaves the others at 0).
-ALL_CHANNELS = tuple(dict.fromkeys(c for name in JAX_REWARD_NAMES for c in rewards.channels(name)))
+ALL_CHANNELS = tuple(dict.fromkeys(c for name in JAX_REWARD_NAMES
+                                   for c in rewards.channels(name, rewards.RewardWeights(w_fall=1.0))))
 
 
 def reward_by_index(index, record: Record, weights):
