@@ -15,7 +15,9 @@
 # from the last along 0.1 s (task argument action_blend: continuous set-points at the step changes) and names the
 # sweep ${TASK}_blend0.1_held. PRIOR=agents/tuned_gait_gains/no_clip_gait_local.json starts the learner at another
 # constant (here the best one that never clips, tune_gait --no_torque_limit) and adds the file's name to the sweep's
-# (${TASK}_blend0.1_no_clip_gait_local_held). Resumable: run it again with the same DIR and settings.
+# (${TASK}_blend0.1_no_clip_gait_local_held). MAX_YAW=0.1 keeps only an evaluation whose mean max |yaw| is at most
+# 0.1 rad (--keep_best_max_yaw: issue 27's agent must hold its heading) and adds _yaw0.1 to the sweep's name.
+# Resumable: run it again with the same DIR and settings.
 set -uo pipefail
 DIR=${1:?usage: bash benchmarks/gains_learner.sh DIR  (outside the work tree)}
 STEPS=${STEPS:-12000}
@@ -27,7 +29,13 @@ PRIOR=$(realpath "${PRIOR:-agents/tuned_gait_gains/gait.json}")
 [ -f "$PRIOR" ] || { echo "PRIOR=$PRIOR: no such file (a tune_gait JSON, e.g. agents/tuned_gait_gains/gait.json)" >&2; exit 2; }
 PRIOR_TAG=""
 [ "$(basename "$PRIOR")" != "gait.json" ] && PRIOR_TAG="_$(basename "$PRIOR" .json)"
-RUN="{\"eval_every\": 1000, \"eval_episodes\": 5, \"keep_best\": \"cost_of_transport\", \"prior_weight\": 0.4, \"action_prior\": \"$PRIOR\"}"
+MAX_YAW=${MAX_YAW:-0}
+YAW_RUN=""
+if [ "$MAX_YAW" != "0" ]; then
+  YAW_RUN=", \"keep_best_max_yaw\": $MAX_YAW"
+  PRIOR_TAG="${PRIOR_TAG}_yaw$MAX_YAW"
+fi
+RUN="{\"eval_every\": 1000, \"eval_episodes\": 5, \"keep_best\": \"cost_of_transport\", \"prior_weight\": 0.4, \"action_prior\": \"$PRIOR\"$YAW_RUN}"
 export MUJOCO_GL=${MUJOCO_GL:-egl}
 D="$DIR/${TASK}${PRIOR_TAG}_held"
 TASK_KWARGS="{}"

@@ -155,6 +155,11 @@ def test_evaluation_score_ranks_by_the_chosen_criterion():
     assert score({"return": float("nan")}, "return") is None
     assert score({"success": 1.0}, "cost_of_transport") is None  # CoT undefined: no forward motion
     assert score(full, "none") is None
+    turning = {**cheaper, "max_abs_yaw": 0.14}
+    assert score(turning, "cost_of_transport", max_yaw=0.1) is None and score(turning, "return", max_yaw=0.1) is None
+    assert score({**turning, "max_abs_yaw": 0.09}, "cost_of_transport", max_yaw=0.1) == -0.90
+    assert score(cheaper, "cost_of_transport", max_yaw=0.1) is None  # no yaw measured: it cannot qualify
+    assert score(turning, "cost_of_transport") == -0.90  # no bound by default
     with pytest.raises(ValueError, match="keep_best='speed'.*cost_of_transport"):
         score(full, "speed")
 
@@ -319,6 +324,9 @@ def test_frames_per_batch_default_follows_num_envs_and_num_workers():
         _config("--backend", "mjx", "--num_envs", "4", "--frames_per_batch", "10")
     with pytest.raises(ValueError, match="frames_per_batch=10 must be a multiple of num_workers=3"):
         _config("--num_workers", "3", "--frames_per_batch", "10")
+    assert _config("--keep_best_max_yaw", "0.1").keep_best_max_yaw == 0.1
+    with pytest.raises(ValueError, match=r"keep_best_max_yaw=nan must be a yaw bound >= 0 rad"):
+        config_lib.RunConfig(keep_best_max_yaw=float("nan"))
     fv = flags.FlagValues()
     train.define_flags(fv)
     assert "smallest such multiple >= 10" in fv["frames_per_batch"].help

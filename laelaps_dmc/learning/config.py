@@ -186,6 +186,9 @@ class RunConfig:
     keep_best: str = "return"
     """Which evaluation's actor best_policy.pt keeps: return (the highest evaluation return, as SB3's EvalCallback),
     cost_of_transport (the lowest CoT among the evaluations in which every episode reached the goal) or none."""
+    keep_best_max_yaw: float = 0.0
+    """With keep_best return or cost_of_transport, keep only an evaluation whose mean max |yaw| is at most this
+    [rad] (0: no bound; issue 27's agents must hold |yaw| <= 0.1)."""
     device: str = "cpu"
     """Torch device of the learner and the policy; the physics always runs on the CPU."""
     torch_threads: int = 0
@@ -224,6 +227,9 @@ class RunConfig:
                              "async_collection")
         if self.keep_best not in KEEP_BEST:
             raise ValueError(f"keep_best={self.keep_best!r}; valid values: {list(KEEP_BEST)}")
+        if not (isinstance(self.keep_best_max_yaw, (int, float)) and math.isfinite(self.keep_best_max_yaw)
+                and self.keep_best_max_yaw >= 0):
+            raise ValueError(f"keep_best_max_yaw={self.keep_best_max_yaw!r} must be a yaw bound >= 0 rad (0: none)")
         if self.preset and self.preset not in PRESETS:
             raise ValueError(f"preset={self.preset!r}; valid presets: {sorted(PRESETS)}")
         if self.frames_per_batch % self.num_workers:

@@ -18,15 +18,21 @@ from laelaps_dmc import config as config_lib
 BEST_EVAL_KEYS = ("return", "cost_of_transport", "success", "speed", "max_abs_yaw", "train_seconds")
 
 
-def evaluation_score(result: Dict[str, Any], criterion: str) -> Optional[float]:
+def evaluation_score(result: Dict[str, Any], criterion: str, max_yaw: float = 0.0) -> Optional[float]:
     """How good an evaluation is under --keep_best, higher is better; None: it cannot be the best.
 
     return: the mean evaluation return. cost_of_transport: minus the mean CoT, and only for an evaluation in which
-    every episode reached the goal (a policy that falls short walks less far and can look cheap). A value that is
-    missing or not finite never qualifies.
+    every episode reached the goal (a policy that falls short walks less far and can look cheap). With `max_yaw`
+    > 0 [rad] (--keep_best_max_yaw) an evaluation qualifies under either criterion only if its mean max |yaw| is
+    at most that: a cheap trot that turns off its heading is not the one to keep. A value that is missing or not
+    finite never qualifies.
     """
     if criterion == "none":
         return None
+    if max_yaw > 0:
+        yaw = result.get("max_abs_yaw")
+        if yaw is None or not math.isfinite(float(yaw)) or float(yaw) > max_yaw:
+            return None
     if criterion == "return":
         value = result.get("return")
     elif criterion == "cost_of_transport":
