@@ -97,9 +97,11 @@ CONFIGS: Dict[str, List[str]] = {
     "sac_same_cot": ["--task", "trot_cot", "--task_kwargs", '{"leg_groups": "same"}', "--keep_best",
                      "cost_of_transport", "--target_entropy", "-9"],
     # The same recipe with the PV gains in the action (trot_cot_gains: the shared gait and Kp, Kv of the hips and
-    # knees, 7 numbers, -3 nats each; issue 27's learner without a start at the gait-plus-gains).
-    "sac_same_cot_gains": ["--task", "trot_cot_gains", "--task_kwargs", '{"leg_groups": "same"}', "--keep_best",
-                           "cost_of_transport", "--target_entropy", "-21"],
+    # knees, 7 numbers, -3 nats each; issue 27's learner without a start at the gait-plus-gains), keeping only an
+    # actor that holds its heading (issue 27: |yaw| <= 0.1 rad) and with continuous set-points at the step changes
+    # (action_blend 0.1 s: the blended gains learners clipped 4x less than the unblended one, docs/results.md).
+    "sac_same_cot_gains": ["--task", "trot_cot_gains", "--task_kwargs", '{"leg_groups": "same", "action_blend": 0.1}',
+                           "--keep_best", "cost_of_transport", "--keep_best_max_yaw", "0.1", "--target_entropy", "-21"],
 }
 #: The from-scratch race (--from_scratch): its configurations, and its own target (every goal at CoT <= 1.2).
 FROM_SCRATCH = ("paper_sac", "sac_coarse", "sac_lowent", "crossq_scratch", "crossq_coarse", "crossq_lowent",
