@@ -135,7 +135,9 @@ def report(args) -> int:
     name = "_".join(os.path.basename(os.path.normpath(d)) for d in sweeps)
     text = [f"# {task}{' ' + json.dumps(task_kwargs) if task_kwargs else ''}: the gains learner against the "
             f"constant gait-plus-gains\n",
-            f"Written by `python benchmarks/gains_report.py --sweeps {args.sweeps}`. {len(episodes)} unseen "
+            f"Written by `python benchmarks/gains_report.py --sweeps {args.sweeps}"
+            f"{'' if os.path.abspath(args.baseline) == BASELINE else ' --baseline ' + os.path.relpath(args.baseline, ROOT)}`. "
+            f"{len(episodes)} unseen "
             f"episodes (seeds {episodes[0]}-{episodes[-1]}), 5 kHz physics, mean with a 95 % bootstrap interval.\n",
             table(rows, baseline, args.baseline) + "\n",
             f"Median seed (by CoT): seed {median['seed']}, {_interval(median)}. " +
