@@ -148,17 +148,18 @@ def test_energy_and_every_reward_variant_equal_the_numpy_ones():
                              params.torque_constant, params.resistance)
     np.testing.assert_allclose(got, (want.mechanical, want.electrical, want.joint_accel_integral), rtol=1e-12)
     assert set(lmjx.JAX_REWARDS) == set(rewards.REWARDS), "every registry variant needs a JAX twin"
-    weights, fall_weights = rewards.RewardWeights(), rewards.RewardWeights(w_fall=50.0)
+    weights, fall_weights = rewards.RewardWeights(), rewards.RewardWeights(w_fall=50.0, w_torque_limit=10.0)
     reward_by_index = jax.jit(lmjx.reward_by_index)  # one compilation for every variant: the index is data
     for _ in range(20):
         record = rewards.StepRecord(e_act=rng.uniform(0, 200), e_el=rng.uniform(0, 100),
                                     joint_accel_integral=rng.uniform(0, 3e4), dx=rng.normal(0, 0.2),
                                     abs_y_prev=abs(rng.normal(0, 0.1)), abs_y_now=abs(rng.normal(0, 0.1)),
                                     dx_ep=rng.normal(0.5, 1.0), failed=bool(rng.integers(0, 2)),
-                                    weight=rng.uniform(300, 500))
+                                    weight=rng.uniform(300, 500), torque_excess_integral=rng.uniform(0, 0.1))
         jax_record = lmjx.Record(**{k: jnp.asarray(getattr(record, k)) for k in lmjx.Record._fields})
         for index, name in enumerate(lmjx.JAX_REWARD_NAMES):
-            for w, jax_w in ((weights, params.weights), (fall_weights, {**params.weights, "w_fall": jnp.asarray(50.0)})):
+            priced = {**params.weights, "w_fall": jnp.asarray(50.0), "w_torque_limit": jnp.asarray(10.0)}
+            for w, jax_w in ((weights, params.weights), (fall_weights, priced)):
                 reward, channels = rewards.get(name)(record, w)
                 got_reward, got_channels = reward_by_index(jnp.asarray(index), jax_record, jax_w)
                 assert float(got_reward) == pytest.approx(reward, rel=1e-12, abs=1e-12), name
@@ -208,6 +209,10 @@ def test_two_agent_steps_match_mujoco_on_every_paper_task(batch):
                 worst["energy"] = max(worst["energy"], rel(float(out["metrics"][key][i]), task_metrics[key]))
             for key in env.task.metric_keys:
                 worst["metric"] = max(worst["metric"], rel(float(out["metrics"][key][i]), task_metrics[key]))
+            # The torque beyond 0.9 of the limits (the torque-limit cost's integral), from the composer's samples.
+            tau = env.task.last_step_samples[0][:-1]
+            excess = np.maximum(np.abs(tau) - 0.9 * env.task.controller.torque_limit, 0.0).sum() * env.task.pv_timestep
+            worst["energy"] = max(worst["energy"], rel(float(out["record"].torque_excess_integral[i]), excess))
             assert bool(out["terminated"][i]) == (ts.discount == 0.0)
             assert bool(out["terminated"][i] | out["truncated"][i]) == ts.last()
             worst["obs"] = max(worst["obs"], float(np.abs(np.asarray(out["observation"][i])

@@ -65,6 +65,18 @@ def test_a_fall_cost_is_paid_once_on_the_failing_step_by_every_variant():
         assert set(rewards.channels(name, priced)) == set(rewards.channels(name)) | {"fall"}, name
 
 
+def test_a_torque_limit_cost_prices_the_torque_beyond_the_soft_limit_in_every_variant():
+    priced = RewardWeights(w_torque_limit=10.0)
+    near_the_limit = dataclasses.replace(STEP, torque_excess_integral=0.05)  # N m s beyond 0.9 of the limits
+    for name in rewards.REWARDS:
+        fn = rewards.get(name)
+        reward, ch = fn(near_the_limit, priced)
+        assert ch["torque_limit"] == pytest.approx(-0.5), name
+        assert reward == pytest.approx(fn(near_the_limit, W)[0] - 0.5), name
+        assert "torque_limit" not in fn(near_the_limit, W)[1], name  # no weight: the paper's reward
+        assert fn(STEP, priced)[1]["torque_limit"] == 0.0, name  # nothing beyond the soft limit: no cost
+
+
 def test_registry_names_and_channels():
     assert set(rewards.REWARDS) == {"energy_total", "energy_mechanical", "progress", "joint_accel", "energy_cot"}
     assert rewards.channels("energy_total") == ("x", "y", "energy")
@@ -73,7 +85,8 @@ def test_registry_names_and_channels():
         rewards.get("none")
 
 
-@pytest.mark.parametrize("field,value", [("w_en", -1.0), ("w_x", float("nan")), ("eps", 0.0), ("w_fall", -5.0)])
+@pytest.mark.parametrize("field,value", [("w_en", -1.0), ("w_x", float("nan")), ("eps", 0.0), ("w_fall", -5.0),
+                                         ("soft_torque_limit", 0.0), ("soft_torque_limit", 1.5)])
 def test_bad_weights_are_refused(field, value):
     with pytest.raises(ValueError, match=field):
         RewardWeights(**{field: value})

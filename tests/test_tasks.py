@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 from dm_control.viewer import runtime
 
+from laelaps_dmc.control.controller import GAIN_UPPER
 from laelaps_dmc.control import energy
 from laelaps_dmc import suite
 from laelaps_dmc.env.observations import IMU_KEYS, flatten_observation
@@ -299,6 +300,22 @@ def test_a_failing_step_earns_no_progress_reward():
     m = env.task.metrics
     assert ts.last() and m["fallen"] == 1.0 and ts.discount == 0.0
     assert m["reward_x"] == 0.0 and ts.reward < 5.0
+
+
+def test_the_torque_limit_cost_is_the_torque_beyond_the_soft_limit_over_the_steps_ticks():
+    """Stiff, well-damped PV gains on the standing start drive the motors to their limits."""
+    env = _env("trot_energy_gains", task_kwargs={"w_torque_limit": 10.0, "soft_torque_limit": 0.5})
+    assert "reward_torque_limit" in env.task.metric_keys
+    action = np.concatenate([env.task.nominal_action[:12], GAIN_UPPER])
+    paid = []
+    for _ in range(3):
+        env.step(action)
+        tau = env.task.last_step_samples[0][:-1]  # one row per 2 ms tick (the last row is the meter's hold)
+        limit = env.task.controller.torque_limit
+        want = np.maximum(np.abs(tau) - 0.5 * limit, 0.0).sum() * env.task.pv_timestep
+        paid.append(env.task.metrics["reward_torque_limit"])
+        assert paid[-1] == pytest.approx(-10.0 * want, rel=1e-12, abs=1e-12)
+    assert min(paid) < 0.0  # the start loads some motor beyond half its limit
 
 
 def test_a_fall_cost_is_paid_on_the_falling_step_only():

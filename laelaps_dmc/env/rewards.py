@@ -26,6 +26,11 @@ legged_gym's termination reward (`leggedrobotics/legged_gym`, `legged_gym/envs/b
 `_reward_termination`: paid on a reset that is not a time-out, times its `termination` scale). The episode's end
 already forfeits the value of the steps it would have run; w_fall prices a fall beyond that, where the rest of
 the episode is worth little (near the goal, or where the energy term outweighs the progress).
+With `w_torque_limit` > 0 (beyond the paper; 0 by default) every variant also pays
+    rew_torque = -w_torque_limit int sum_i max(|tau_i| - soft_torque_limit tau_max,i, 0) dt
+over the step's 8 actuated joints, legged_gym's `torque_limits` term (`_reward_torque_limits`: the torque beyond
+a share of each motor's limit, summed over the joints, times its scale and dt), so that a learner sees the torque
+limit it would otherwise trade for energy (issue 27: a gains learner raises the damping until a hip clips).
 
 To add a variant, write one function with this signature and add it to `REWARDS` (docs/extending.md).
 """
@@ -49,6 +54,8 @@ class StepRecord:
       abs_y_prev, abs_y_now: |y| of the trunk at the step's start and end [m].
       dx_ep: net forward progress since the episode start, x_now - x_start [m].
       failed: the step ends in a fall or off the track.
+      torque_excess_integral: integral of sum_i max(|tau_i| - soft_torque_limit tau_max,i, 0) over the step's 8
+        actuated joints [N m s] (the PV torques as applied, held over each 2 ms tick); 0 where no weight needs it.
       weight: the robot's weight m g [N] (the CoT's denominator per metre); 0 where no variant needs it.
     """
 
@@ -61,6 +68,7 @@ class StepRecord:
     dx_ep: float = 0.0
     failed: bool = False
     weight: float = 0.0
+    torque_excess_integral: float = 0.0
 
     @property
     def e_tot(self) -> float:
@@ -82,6 +90,11 @@ class RewardWeights:
         reward stays positive for a gait below CoT 2 and the 4 m episode's return is 35 (4 - 2 CoT)).
       w_fall: the cost of the step that ends in a fall or off the track [reward units] (beyond the paper; 0: no
         fall term and no `fall` channel).
+      w_torque_limit: weight of the torque beyond `soft_torque_limit` of each motor's limit [1/(N m s)] (beyond the
+        paper; 0: no such term and no `torque_limit` channel).
+      soft_torque_limit: the share of each motor's torque limit above which `w_torque_limit` prices the torque
+        (0.9, as the legged_gym-style configurations that use the term; 1 would price nothing, since the PV law
+        saturates at the limit).
     """
 
     w_x: float = 35.0
@@ -91,6 +104,8 @@ class RewardWeights:
     eps: float = 0.05
     w_cot: float = 17.5
     w_fall: float = 0.0
+    w_torque_limit: float = 0.0
+    soft_torque_limit: float = 0.9
 
     def __post_init__(self):
         for field in dataclasses.fields(self):
@@ -99,18 +114,28 @@ class RewardWeights:
                 raise ValueError(f"{field.name}={value!r} must be a finite weight >= 0")
         if self.eps <= 0:
             raise ValueError(f"eps={self.eps!r} must be > 0 m (it divides the energy term of eq. 7)")
+        if not 0 < self.soft_torque_limit <= 1:
+            raise ValueError(f"soft_torque_limit={self.soft_torque_limit!r} must be a share of the torque limit "
+                             "in (0, 1]")
 
 
 RewardFn = Callable[[StepRecord, RewardWeights], Tuple[float, Dict[str, float]]]
 
 
 def progress_terms(step: StepRecord, w: RewardWeights) -> Dict[str, float]:
-    """Eq. (8): {"x": rew_x, "y": rew_y}; rew_x is 0 on a step that ends in a failure. With w_fall > 0 also
-    {"fall": -w_fall on that step, else 0} (the module docstring)."""
-    terms = {"x": 0.0 if step.failed else w.w_x * abs(step.dx),
-             "y": -w.w_y * (step.abs_y_now - step.abs_y_prev)}
+    """Eq. (8): {"x": rew_x, "y": rew_y}; rew_x is 0 on a step that ends in a failure."""
+    return {"x": 0.0 if step.failed else w.w_x * abs(step.dx),
+            "y": -w.w_y * (step.abs_y_now - step.abs_y_prev)}
+
+
+def penalty_terms(step: StepRecord, w: RewardWeights) -> Dict[str, float]:
+    """The optional costs every variant pays (the module docstring), each present only where its weight is > 0:
+    {"fall": -w_fall on the failing step, else 0; "torque_limit": -w_torque_limit * torque_excess_integral}."""
+    terms = {}
     if w.w_fall > 0:
         terms["fall"] = -w.w_fall if step.failed else 0.0
+    if w.w_torque_limit > 0:
+        terms["torque_limit"] = -w.w_torque_limit * step.torque_excess_integral
     return terms
 
 
@@ -128,33 +153,34 @@ def energy_per_weight(energy: float, step: StepRecord, w: RewardWeights) -> floa
     return -w.w_cot * energy / step.weight
 
 
-def _total(channels: Dict[str, float]) -> Tuple[float, Dict[str, float]]:
+def _total(channels: Dict[str, float], step: StepRecord, w: RewardWeights) -> Tuple[float, Dict[str, float]]:
+    channels = {**channels, **penalty_terms(step, w)}
     return sum(channels.values()), channels
 
 
 def energy_total(step: StepRecord, w: RewardWeights):
     """The paper's reward, eq. (9): rew_x + rew_y + rew_en with E_tot = E_act + E_el."""
-    return _total({**progress_terms(step, w), "energy": energy_per_distance(step.e_tot, step, w)})
+    return _total({**progress_terms(step, w), "energy": energy_per_distance(step.e_tot, step, w)}, step, w)
 
 
 def energy_mechanical(step: StepRecord, w: RewardWeights):
     """Eq. (9) with the mechanical energy E_act alone in the energy term."""
-    return _total({**progress_terms(step, w), "energy": energy_per_distance(step.e_act, step, w)})
+    return _total({**progress_terms(step, w), "energy": energy_per_distance(step.e_act, step, w)}, step, w)
 
 
 def progress(step: StepRecord, w: RewardWeights):
     """Eq. (8) alone: the paper's baseline without an energy term."""
-    return _total(progress_terms(step, w))
+    return _total(progress_terms(step, w), step, w)
 
 
 def joint_accel(step: StepRecord, w: RewardWeights):
     """Eq. (8) plus the joint-acceleration penalty -w_acc int sum_i qddot_i^2 dt in place of the energy term."""
-    return _total({**progress_terms(step, w), "joint_accel": -w.w_acc * step.joint_accel_integral})
+    return _total({**progress_terms(step, w), "joint_accel": -w.w_acc * step.joint_accel_integral}, step, w)
 
 
 def energy_cot(step: StepRecord, w: RewardWeights):
     """Eq. (8) plus the step's energy priced as the CoT prices it, -w_cot E_tot / (m g) (beyond the paper)."""
-    return _total({**progress_terms(step, w), "energy": energy_per_weight(step.e_tot, step, w)})
+    return _total({**progress_terms(step, w), "energy": energy_per_weight(step.e_tot, step, w)}, step, w)
 
 
 #: Reward variants by name.

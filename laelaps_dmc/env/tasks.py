@@ -386,9 +386,20 @@ class Trot(composer.Task):
         step = rewards.StepRecord(e_act=energy.mechanical, e_el=energy.electrical,
                                   joint_accel_integral=energy.joint_accel_integral, dx=x - self._x_prev,
                                   abs_y_prev=abs(self._y_prev), abs_y_now=abs(y), dx_ep=dx_ep, failed=self._failed,
-                                  weight=self._mass * energy_lib.GRAVITY)
+                                  weight=self._mass * energy_lib.GRAVITY,
+                                  torque_excess_integral=self._torque_excess_integral())
         self._reward, channels = self._reward_fn(step, self._config.weights)
         self._metrics = types.MappingProxyType(self._step_metrics(physics, step, energy, channels, y))
+
+    def _torque_excess_integral(self) -> float:
+        """int sum_i max(|tau_i| - soft_torque_limit tau_max,i, 0) dt over the step's ticks [N m s] (each tick's
+        torque is held for pv_timestep); 0 without a torque-limit weight, where nothing prices it."""
+        w = self._config.weights
+        if not w.w_torque_limit > 0:
+            return 0.0
+        tau = self._meter.tau[:self._config.ticks_per_step]  # the last row repeats the last tick (the meter's hold)
+        excess = np.abs(tau) - w.soft_torque_limit * self._controller.torque_limit
+        return float(np.maximum(excess, 0.0).sum() * self._config.pv_timestep)
 
     def _judge_failure(self, physics) -> bool:
         """A fall (trunk low above the local ground, or tilted) or leaving the track."""

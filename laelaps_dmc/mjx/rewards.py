@@ -28,6 +28,7 @@ class Record(NamedTuple):
     dx_ep: Any
     failed: Any
     weight: Any
+    torque_excess_integral: Any
 
     @property
     def e_tot(self):
@@ -35,34 +36,40 @@ class Record(NamedTuple):
 
 
 def _progress_terms(r: Record, w):
-    # "fall" is always computed (w_fall is data here); it is 0 where w_fall is 0, and `Trot.metric_keys` names it
-    # only where w_fall > 0, as `rewards.progress_terms` does.
-    return {"x": jnp.where(r.failed, 0.0, w["w_x"] * jnp.abs(r.dx)), "y": -w["w_y"] * (r.abs_y_now - r.abs_y_prev),
-            "fall": jnp.where(r.failed, -w["w_fall"], 0.0)}
+    return {"x": jnp.where(r.failed, 0.0, w["w_x"] * jnp.abs(r.dx)), "y": -w["w_y"] * (r.abs_y_now - r.abs_y_prev)}
+
+
+def _penalty_terms(r: Record, w):
+    # Always computed (the weights are data here): each is 0 where its weight is 0, and `Trot.metric_keys` names it
+    # only where the weight is > 0, as `rewards.penalty_terms` does.
+    return {"fall": jnp.where(r.failed, -w["w_fall"], 0.0),
+            "torque_limit": -w["w_torque_limit"] * r.torque_excess_integral}
 
 
 def _energy_per_distance(energy, r: Record, w):
     return -w["w_en"] * energy / (jnp.maximum(r.dx_ep, 0.0) + w["eps"])
 
 
-def _total(channels):
+def _total(channels, r: Record, w):
+    channels = {**channels, **_penalty_terms(r, w)}
     return sum(channels.values()), channels
 
 
 #: The JAX twin of each `rewards.REWARDS` entry: (record, weights dict) -> (reward, {channel: value}); a test checks
 #: that every registry entry has one and that both agree.
 JAX_REWARDS = {
-    "energy_total": lambda r, w: _total({**_progress_terms(r, w), "energy": _energy_per_distance(r.e_tot, r, w)}),
+    "energy_total": lambda r, w: _total({**_progress_terms(r, w), "energy": _energy_per_distance(r.e_tot, r, w)},
+                                        r, w),
     "energy_mechanical": lambda r, w: _total({**_progress_terms(r, w),
-                                              "energy": _energy_per_distance(r.e_act, r, w)}),
-    "progress": lambda r, w: _total(_progress_terms(r, w)),
+                                              "energy": _energy_per_distance(r.e_act, r, w)}, r, w),
+    "progress": lambda r, w: _total(_progress_terms(r, w), r, w),
     "joint_accel": lambda r, w: _total({**_progress_terms(r, w),
-                                        "joint_accel": -w["w_acc"] * r.joint_accel_integral}),
-    "energy_cot": lambda r, w: _total({**_progress_terms(r, w), "energy": -w["w_cot"] * r.e_tot / r.weight}),
+                                        "joint_accel": -w["w_acc"] * r.joint_accel_integral}, r, w),
+    "energy_cot": lambda r, w: _total({**_progress_terms(r, w), "energy": -w["w_cot"] * r.e_tot / r.weight}, r, w),
 }
 #: Every channel of every variant (a variant leaves the others at 0).
 ALL_CHANNELS = tuple(dict.fromkeys(c for name in JAX_REWARD_NAMES
-                                   for c in rewards.channels(name, rewards.RewardWeights(w_fall=1.0))))
+                                   for c in rewards.channels(name, rewards.RewardWeights(w_fall=1.0, w_torque_limit=1.0))))
 
 
 def reward_by_index(index, record: Record, weights):

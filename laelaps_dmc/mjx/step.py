@@ -109,8 +109,11 @@ def step_one(model, params: Params, static: Static, state: State, action):
     reached = dx_ep >= params.goal_distance
     tick_count = state.tick_count + static.ticks_per_step
     steps = state.steps + 1
+    # The torque beyond the soft share of each limit, held over each tick (`Trot._torque_excess_integral`).
+    excess = jnp.maximum(jnp.abs(taus) - params.weights["soft_torque_limit"] * params.torque_limit, 0.0)
     record = Record(e_act=e_act, e_el=e_el, joint_accel_integral=jai, dx=x - x_prev, abs_y_prev=jnp.abs(y_prev),
-                    abs_y_now=jnp.abs(y), dx_ep=dx_ep, failed=failed, weight=params.mass * GRAVITY)
+                    abs_y_now=jnp.abs(y), dx_ep=dx_ep, failed=failed, weight=params.mass * GRAVITY,
+                    torque_excess_integral=excess.sum() * params.pv_timestep)
     reward, channels = reward_by_index(params.reward_index, record, params.weights)
     max_abs_yaw = jnp.maximum(state.max_abs_yaw, jnp.abs(yaw))
     ep_mech, ep_el = state.episode_mechanical + e_act, state.episode_electrical + e_el
