@@ -17,6 +17,8 @@
 # constant (here the best one that never clips, tune_gait --no_torque_limit) and adds the file's name to the sweep's
 # (${TASK}_blend0.1_no_clip_gait_local_held). MAX_YAW=0.1 keeps only an evaluation whose mean max |yaw| is at most
 # 0.1 rad (--keep_best_max_yaw: issue 27's agent must hold its heading) and adds _yaw0.1 to the sweep's name.
+# W_TORQUE=2 adds the torque-limit cost (task argument w_torque_limit, BUILD_NOTES "Reward, energy and CoT") and
+# _torque2 to the name. DRY_RUN=1 prints the sweep directory, task arguments and run arguments and stops.
 # Resumable: run it again with the same DIR and settings.
 set -uo pipefail
 DIR=${1:?usage: bash benchmarks/gains_learner.sh DIR  (outside the work tree)}
@@ -37,12 +39,17 @@ if [ "$MAX_YAW" != "0" ]; then
 fi
 RUN="{\"eval_every\": 1000, \"eval_episodes\": 5, \"keep_best\": \"cost_of_transport\", \"prior_weight\": 0.4, \"action_prior\": \"$PRIOR\"$YAW_RUN}"
 export MUJOCO_GL=${MUJOCO_GL:-egl}
-D="$DIR/${TASK}${PRIOR_TAG}_held"
-TASK_KWARGS="{}"
-if [ "$BLEND" != "0" ]; then
-  D="$DIR/${TASK}_blend${BLEND}${PRIOR_TAG}_held"
-  TASK_KWARGS="{\"action_blend\": $BLEND}"
+W_TORQUE=${W_TORQUE:-0}
+KW=()
+[ "$BLEND" != "0" ] && KW+=("\"action_blend\": $BLEND")
+if [ "$W_TORQUE" != "0" ]; then
+  KW+=("\"w_torque_limit\": $W_TORQUE")
+  PRIOR_TAG="${PRIOR_TAG}_torque$W_TORQUE"
 fi
+TASK_KWARGS="{$(IFS=,; echo "${KW[*]}")}"
+D="$DIR/${TASK}${PRIOR_TAG}_held"
+[ "$BLEND" != "0" ] && D="$DIR/${TASK}_blend${BLEND}${PRIOR_TAG}_held"
+[ -n "${DRY_RUN:-}" ] && { echo "$D $TASK_KWARGS $RUN"; exit 0; }
 if [ -f "$D/sweep.json" ]; then
   python -m laelaps_dmc.sweep --logdir "$D" --resume
 else
