@@ -132,11 +132,12 @@ def report(args) -> int:
         r["paired_difference"] = paired_difference(episode_cots(report_), baseline["episode_cots"])
     median = campaign_report.median_seed(rows)
     checks = verdict(median, baseline)
+    baseline_flag = ("" if os.path.abspath(args.baseline) == BASELINE
+                     else f" --baseline {os.path.relpath(args.baseline, ROOT)}")
     name = "_".join(os.path.basename(os.path.normpath(d)) for d in sweeps)
     text = [f"# {task}{' ' + json.dumps(task_kwargs) if task_kwargs else ''}: the gains learner against the "
             f"constant gait-plus-gains\n",
-            f"Written by `python benchmarks/gains_report.py --sweeps {args.sweeps}"
-            f"{'' if os.path.abspath(args.baseline) == BASELINE else ' --baseline ' + os.path.relpath(args.baseline, ROOT)}`. "
+            f"Written by `python benchmarks/gains_report.py --sweeps {args.sweeps}{baseline_flag}`. "
             f"{len(episodes)} unseen "
             f"episodes (seeds {episodes[0]}-{episodes[-1]}), 5 kHz physics, mean with a 95 % bootstrap interval.\n",
             table(rows, baseline, args.baseline) + "\n",

@@ -203,5 +203,5 @@ def get(name: str) -> RewardFn:
 
 def channels(name: str, weights: RewardWeights = RewardWeights()) -> Tuple[str, ...]:
     """The channel names of reward `name` under `weights` (from one call on an all-zero step: the functions are
-    pure; `w_fall` > 0 adds the `fall` channel)."""
+    pure; a penalty weight > 0 adds its channel, `fall` or `torque_limit`)."""
     return tuple(get(name)(StepRecord(), weights)[1])
