@@ -102,11 +102,16 @@ CONFIGS: Dict[str, List[str]] = {
     # (action_blend 0.1 s: the blended gains learners clipped 4x less than the unblended one, docs/results.md).
     "sac_same_cot_gains": ["--task", "trot_cot_gains", "--task_kwargs", '{"leg_groups": "same", "action_blend": 0.1}',
                            "--keep_best", "cost_of_transport", "--keep_best_max_yaw", "0.1", "--target_entropy", "-21"],
+    # The from_scratch preset's learner (sac_same_cot) trained at 0.5 ms physics (4 substeps per PV tick: 2.0-2.1x
+    # cheaper agent steps, BUILD_NOTES "A coarser physics step for training?"), every evaluation and the kept actor
+    # at 5 kHz: does the coarse step transfer for a learner that converges, where the paper's SAC (sac_coarse) did not?
+    "sac_same_cot_coarse": ["--task", "trot_cot", "--task_kwargs", '{"leg_groups": "same"}', "--keep_best",
+                            "cost_of_transport", "--target_entropy", "-9", "--train_physics_timestep", "0.0005"],
 }
 #: The from-scratch race (--from_scratch): its configurations, and its own target (every goal at CoT <= 1.2).
 FROM_SCRATCH = ("paper_sac", "sac_coarse", "sac_lowent", "crossq_scratch", "crossq_coarse", "crossq_lowent",
                 "sac_utd2", "sac_utd2_coarse", "droq_scratch", "droq_coarse", "sac_same", "crossq_same",
-                "sac_same_lowent", "sac_same_cot", "sac_same_cot_gains")
+                "sac_same_lowent", "sac_same_cot", "sac_same_cot_gains", "sac_same_cot_coarse")
 FROM_SCRATCH_COT = 1.2
 EVAL_EPISODES = 5
 
