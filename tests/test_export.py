@@ -169,3 +169,22 @@ def test_evaluate_runs_the_exported_file_as_the_robot_would(shipped_onnx, tmp_pa
     env = suite.load("laelaps", "trot_energy_gains", task_kwargs={"random": 0})
     with pytest.raises(ValueError, match="this task has 90 and 16"):
         policy_lib.make_policy(onnx_path, env)
+
+
+def test_a_terrain_agent_runs_the_robustness_suite_from_its_onnx_file(tmp_path):
+    """Issue 26: the robust agent's export runs the benchmark. The terrain agent's critic read privileged state in
+    training; its actor, and so the ONNX file, reads only the IMU, so the suite's plain tasks feed it unchanged and
+    it trots as the policy.pt does (same goal, CoT within 1 %: float32 inside against float64)."""
+    from laelaps_dmc import evaluate, robustness
+    pt = os.path.join(ROOT, "benchmarks", "results", "terrain_agent", "seed0_60000steps", "best_policy.pt")
+    onnx_path = str(tmp_path / "terrain.onnx")
+    export.export(pt, onnx_path)
+    rows = robustness.run_suite(evaluate.evaluate, [pt, onnx_path], ["pt", "onnx"], ["flat", "rough_2cm"],
+                                episodes=1, seed=100, resamples=200)
+    by_label = {r["label"]: r for r in rows}
+    for name in ("flat", "rough_2cm"):
+        pt_summary = by_label["pt"]["conditions"][name]["summary"]
+        onnx_summary = by_label["onnx"]["conditions"][name]["summary"]
+        assert onnx_summary["success"]["mean"] == pt_summary["success"]["mean"] == 1.0
+        assert onnx_summary["cost_of_transport"]["mean"] == pytest.approx(pt_summary["cost_of_transport"]["mean"],
+                                                                          rel=0.01)
