@@ -18,7 +18,9 @@
 # (${TASK}_blend0.1_no_clip_gait_local_held). MAX_YAW=0.1 keeps only an evaluation whose mean max |yaw| is at most
 # 0.1 rad (--keep_best_max_yaw: issue 27's agent must hold its heading) and adds _yaw0.1 to the sweep's name.
 # W_TORQUE=2 adds the torque-limit cost (task argument w_torque_limit, BUILD_NOTES "Reward, energy and CoT") and
-# _torque2 to the name. DRY_RUN=1 prints the sweep directory, task arguments and run arguments and stops.
+# _torque2 to the name. KV_HIP_MAX=45 caps the hips' Kv in the action at 45 N m s/rad (task argument gain_upper: the
+# hip damping under which the gait-plus-gains never meets its torque limit at liftoff, BUILD_NOTES "Where the hips
+# hit their limit") and adds _kvhip45 to the name. DRY_RUN=1 prints the sweep directory, task arguments and run arguments and stops.
 # Resumable: run it again with the same DIR and settings.
 set -uo pipefail
 DIR=${1:?usage: bash benchmarks/gains_learner.sh DIR  (outside the work tree)}
@@ -45,6 +47,11 @@ KW=()
 if [ "$W_TORQUE" != "0" ]; then
   KW+=("\"w_torque_limit\": $W_TORQUE")
   PRIOR_TAG="${PRIOR_TAG}_torque$W_TORQUE"
+fi
+KV_HIP_MAX=${KV_HIP_MAX:-0}
+if [ "$KV_HIP_MAX" != "0" ]; then
+  KW+=("\"gain_upper\": [5000, $KV_HIP_MAX, 5000, 180]")
+  PRIOR_TAG="${PRIOR_TAG}_kvhip$KV_HIP_MAX"
 fi
 TASK_KWARGS="{$(IFS=,; echo "${KW[*]}")}"
 D="$DIR/${TASK}${PRIOR_TAG}_held"

@@ -341,6 +341,7 @@ def test_options_only_the_mujoco_backend_runs_are_refused_by_name():
     from laelaps_dmc.mjx import model as mjx_model
     for kwargs, name in (({"push": 10.0}, "push"), ({"imu_noise": 1.0}, "imu_noise"),
                          ({"privileged_state": True}, "privileged_state"),
-                         ({"swing_profile": "speed_matched"}, "swing_profile"), ({"leg_groups": "same"}, "leg_groups")):
+                         ({"swing_profile": "speed_matched"}, "swing_profile"), ({"leg_groups": "same"}, "leg_groups"),
+                         ({"gain_upper": [5000, 45, 5000, 180]}, "gain_upper")):
         with pytest.raises(ValueError, match=f"{name}=.*MuJoCo backend only"):
             mjx_model.task_params("trot_energy", kwargs)

@@ -142,6 +142,25 @@ def test_the_action_gains_drive_the_pv_law_and_the_metrics():
     assert env.task.metrics["step_kp_knee"] == 2000 and env.task.controller.kp[1] == 2000
 
 
+def test_gain_upper_narrows_the_gains_the_action_can_command():
+    """A hip Kv cap (e.g. the 45 N m s/rad under which the gait-plus-gains never clips at liftoff) is the action's
+    bound: the spec says it, a larger command acts at the cap, and the default edges stay for the other gains."""
+    capped = _env("trot_cot_gains", gain_upper=[5000, 45, 5000, 180])
+    spec = capped.action_spec()
+    np.testing.assert_array_equal(spec.maximum[12:], [5000, 45, 5000, 180])
+    np.testing.assert_array_equal(spec.minimum[12:], controller.GAIN_LOWER)
+    action = capped.task.nominal_action
+    action[12:] = [2000.0, 80.0, 2000.0, 60.0]
+    capped.step(action)
+    assert capped.task.metrics["step_kv_hip"] == 45.0
+    np.testing.assert_array_equal(capped.task.controller.kv, controller.per_actuator((45.0, 60.0)))
+    assert capped.task.config.to_kwargs()["gain_upper"] == [5000.0, 45.0, 5000.0, 180.0]
+    # The same command without the cap acts as given.
+    free = _env("trot_cot_gains")
+    free.step(action)
+    assert free.task.metrics["step_kv_hip"] == 80.0
+
+
 def test_a_blended_step_change_ramps_the_gains_and_keeps_a_constant_gait_exact():
     # A constant action under action_blend is the unblended trajectory, bit for bit.
     blended, plain = _env("trot_energy_gains", action_blend=0.1), _env("trot_energy_gains")
@@ -277,6 +296,11 @@ def test_rough_ground_fall_test_reads_the_local_height():
     ("trot_energy_gains", {"action_blend": 0.7}, r"action_blend=0.7 must be a duration in \[0, control_timestep"),
     ("trot_energy_gains", {"action_blend": 0.003}, r"action_blend=0.003 s must be a whole multiple of pv_timestep"),
     ("trot_energy", {"leg_groups": "pairs"}, r"leg_groups='pairs' must be one of \['leg', 'diagonal', 'same'\]"),
+    ("trot_energy_gains", {"gain_upper": [5000, 45, 5000]}, r"gain_upper=\[5000, 45, 5000\] must be 4 numbers"),
+    ("trot_energy_gains", {"gain_upper": [5000, 200, 5000, 180]}, r"gain_upper=.* at most \[5000.0, 120.0"),
+    ("trot_energy_gains", {"gain_upper": [5000, 20, 5000, 180]}, r"gain_upper=.* each above \[600.0, 20.0"),
+    ("trot_energy_gains", {"gain_upper": "45"}, r"gain_upper='45' must be 4 numbers"),
+    ("trot_energy", {"gain_upper": [5000, 45, 5000, 180]}, r"gain_upper=.* Trot's action has no gains"),
 ])
 def test_bad_arguments_are_refused_with_the_value_and_the_range(task, kwargs, message):
     with pytest.raises(ValueError, match=message):

@@ -10,7 +10,7 @@ import math
 from typing import Any, Dict, List, Mapping, Optional, Tuple
 
 from laelaps_dmc.env import pushes, rewards, scene
-from laelaps_dmc.control.controller import DEFAULT_KP, DEFAULT_KV, leg_groups
+from laelaps_dmc.control.controller import DEFAULT_KP, DEFAULT_KV, GAIN_LOWER, GAIN_UPPER, leg_groups
 from laelaps_dmc.control.planner import TrotPlanner
 from laelaps_dmc.env import randomization as randomization_lib
 from laelaps_dmc.env.randomization import DomainRandomization
@@ -32,6 +32,19 @@ def _pair(name: str, value) -> Tuple[float, float]:
     if len(values) != 2 or not all(isinstance(v, (int, float)) and math.isfinite(v) for v in values):
         raise ValueError(f"{name}={value!r} must be a finite number or a (hip, knee) pair")
     return float(values[0]), float(values[1])
+
+
+def _gain_upper(value) -> Tuple[float, float, float, float]:
+    try:
+        values = tuple(float(v) for v in value)
+    except (TypeError, ValueError):
+        values = ()
+    ok = len(values) == 4 and all(math.isfinite(v) and lo < v <= hi
+                                  for v, lo, hi in zip(values, GAIN_LOWER, GAIN_UPPER))
+    if not ok or isinstance(value, (str, bytes)):
+        raise ValueError(f"gain_upper={value!r} must be 4 numbers (hip Kp, hip Kv, knee Kp, knee Kv), each above "
+                         f"{GAIN_LOWER.tolist()} and at most {GAIN_UPPER.tolist()} (controller.GAIN_LOWER / _UPPER)")
+    return values
 
 
 #: TaskConfig fields given as flat keyword arguments (their own fields) in `from_kwargs` / `to_kwargs`.
@@ -111,6 +124,11 @@ class TaskConfig:
     """Which legs share one (x0, y0, a) of the action (`controller.LEG_GROUPS`): "leg", eq. (10)'s 12 numbers, one
     triple per leg; "diagonal", one per trot pair (6 numbers); "same", one for all legs (3). A grouped action is
     expanded to eq. (10)'s before the planner (`Trot.validate_action`); on a gains task the 4 gains follow it."""
+    gain_upper: Optional[Tuple[float, float, float, float]] = None
+    """Upper edges of the gains in a gains task's action: (Kp, Kv) of the hips, then of the knees [N m/rad,
+    N m s/rad], each above `controller.GAIN_LOWER`'s and at most `controller.GAIN_UPPER`'s (None: the controller's
+    box). A physical bound on what the learner may command, e.g. a hip Kv under which the hips never meet their
+    torque limit at liftoff (BUILD_NOTES, "Where the hips hit their limit"). Only the gains tasks take it."""
     randomization: DomainRandomization = DomainRandomization()
     """Per-episode domain randomisation fractions (off by default); flat `randomize_*` keyword arguments in
     `from_kwargs` (`laelaps_dmc.env.randomization`)."""
@@ -158,6 +176,8 @@ class TaskConfig:
         if self.action_blend:
             _whole_ratio("action_blend", self.action_blend, "pv_timestep", self.pv_timestep)
         leg_groups(self.leg_groups)
+        if self.gain_upper is not None:
+            object.__setattr__(self, "gain_upper", _gain_upper(self.gain_upper))
         if self.observation_substeps % self.substeps_per_tick:
             raise ValueError(f"observation_period={self.observation_period} s must be a multiple of "
                              f"pv_timestep={self.pv_timestep} s so samples fall on control ticks")
@@ -215,6 +235,8 @@ class TaskConfig:
         out.update(self.randomization.to_kwargs())
         out["kp"], out["kv"] = list(self.kp), list(self.kv)
         out["push_interval"] = list(self.push_interval)
+        if self.gain_upper is not None:
+            out["gain_upper"] = list(self.gain_upper)
         return out
 
 

@@ -49,6 +49,9 @@ class Trot(composer.Task):
     def __init__(self, config: Optional[TaskConfig] = None, arena: Optional[TrottingArena] = None,
                  robot: Optional[Laelaps] = None):
         self._config = config if config is not None else TaskConfig()
+        if self._config.gain_upper is not None and not self.gains_in_action:
+            raise ValueError(f"gain_upper={list(self._config.gain_upper)} bounds the gains of a gains task's action "
+                             f"(trot_energy_gains, trot_cot_gains); {type(self).__name__}'s action has no gains")
         self._reward_fn = rewards.get(self._config.reward)
         channels = rewards.channels(self._config.reward, self._config.weights)
         self._metric_keys = metrics_lib.task_metric_keys(channels) + tuple(
@@ -184,6 +187,8 @@ class Trot(composer.Task):
 
     #: Task-specific metrics beyond the schema (`metrics_lib.Metric`s), after the reward channels in `metrics`.
     extra_metrics = ()
+    #: Whether the action carries the PV gains (`GainTrot`): only then does `config.gain_upper` apply.
+    gains_in_action = False
 
     @property
     def last_action(self) -> np.ndarray:
@@ -457,18 +462,25 @@ class GainTrot(Trot):
     """
 
     extra_metrics = GAIN_METRICS
+    gains_in_action = True
+
+    @property
+    def gain_upper(self) -> np.ndarray:
+        """The gains' upper edges: `config.gain_upper`, or `controller.GAIN_UPPER` without it."""
+        return GAIN_UPPER if self._config.gain_upper is None else np.asarray(self._config.gain_upper)
 
     @property
     def action_layout(self):
-        """The gait's layout (`Trot.action_layout`), then the 4 gains within `controller.GAIN_LOWER` / `_UPPER`."""
+        """The gait's layout (`Trot.action_layout`), then the 4 gains within `controller.GAIN_LOWER` and
+        `gain_upper`."""
         lower, upper, names = super().action_layout
-        return np.concatenate([lower, GAIN_LOWER]), np.concatenate([upper, GAIN_UPPER]), names + GAIN_NAMES
+        return np.concatenate([lower, GAIN_LOWER]), np.concatenate([upper, self.gain_upper]), names + GAIN_NAMES
 
     @property
     def full_nominal_action(self) -> np.ndarray:
         """The nominal gait with the task's configured gains (`config.kp`, `config.kv`), clipped to the bounds."""
         (kp_hip, kp_knee), (kv_hip, kv_knee) = self._config.kp, self._config.kv
-        gains = np.clip([kp_hip, kv_hip, kp_knee, kv_knee], GAIN_LOWER, GAIN_UPPER)
+        gains = np.clip([kp_hip, kv_hip, kp_knee, kv_knee], GAIN_LOWER, self.gain_upper)
         return np.concatenate([super().full_nominal_action, gains])
 
     def initialize_episode(self, physics, random_state):
