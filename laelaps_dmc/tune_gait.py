@@ -104,21 +104,23 @@ def expand(params: np.ndarray, space: str, gains: bool = False) -> np.ndarray:
     return np.concatenate([action, params[3 * len(groups):]]) if gains else action
 
 
-def _bounds(space: str, gains: bool):
+def _bounds(space: str, gains: bool, gain_upper=None):
     n = len(SPACES[space])
     lo, hi = np.tile(ACTION_LOWER_PER_LEG, n), np.tile(ACTION_UPPER_PER_LEG, n)
-    return (np.concatenate([lo, GAIN_LOWER]), np.concatenate([hi, GAIN_UPPER])) if gains else (lo, hi)
+    upper = GAIN_UPPER if gain_upper is None else np.asarray(gain_upper, float)
+    return (np.concatenate([lo, GAIN_LOWER]), np.concatenate([hi, upper])) if gains else (lo, hi)
 
 
-def to_unit(params: np.ndarray, space: str, gains: bool = False) -> np.ndarray:
-    """Physical [m; gains in N m/rad, N m s/rad] -> the [0, 1] coordinates CMA-ES works in (per action bound)."""
-    lo, hi = _bounds(space, gains)
+def to_unit(params: np.ndarray, space: str, gains: bool = False, gain_upper=None) -> np.ndarray:
+    """Physical [m; gains in N m/rad, N m s/rad] -> the [0, 1] coordinates CMA-ES works in (per action bound; the
+    gains' upper edges `gain_upper`, the task argument, where the task has it)."""
+    lo, hi = _bounds(space, gains, gain_upper)
     return (np.asarray(params, float) - lo) / (hi - lo)
 
 
-def from_unit(z: np.ndarray, space: str, gains: bool = False) -> np.ndarray:
+def from_unit(z: np.ndarray, space: str, gains: bool = False, gain_upper=None) -> np.ndarray:
     """[0, 1] coordinates -> physical parameters, clipped to the action bounds."""
-    lo, hi = _bounds(space, gains)
+    lo, hi = _bounds(space, gains, gain_upper)
     return lo + np.clip(np.asarray(z, float), 0.0, 1.0) * (hi - lo)
 
 
@@ -314,8 +316,9 @@ def search(config: Dict, log: EvaluationLog, output: str, num_workers: int = 1, 
     from tqdm.auto import tqdm
 
     space, gains = config["space"], "start_gains" in config
-    start = to_unit(np.concatenate([np.tile(config["start"], len(SPACES[space])), config.get("start_gains", [])]),
-                    space, gains)
+    upper = (config.get("task_kwargs") or {}).get("gain_upper")  # the task's narrower gain box: the search's too
+    start = np.clip(to_unit(np.concatenate([np.tile(config["start"], len(SPACES[space])),
+                                            config.get("start_gains", [])]), space, gains, upper), 0.0, 1.0)
     # cma reads seed 0 as "seed from the clock": shift by one so every --seed is reproducible.
     es = cma.CMAEvolutionStrategy(start, config["sigma0"], {
         "seed": config["seed"] + 1, "popsize": config["popsize"], "bounds": [0.0, 1.0],
@@ -328,7 +331,7 @@ def search(config: Dict, log: EvaluationLog, output: str, num_workers: int = 1, 
     try:
         while not es.stop():
             z = es.ask()
-            candidates = [expand(from_unit(zi, space, gains), space, gains) for zi in z]
+            candidates = [expand(from_unit(zi, space, gains, upper), space, gains) for zi in z]
             records = _evaluate_generation(candidates, config, log, pool, bar)
             es.tell(z, [r["cost"] for r in records])
             generation += 1

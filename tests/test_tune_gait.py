@@ -44,6 +44,18 @@ def test_unit_coordinates_map_onto_the_action_bounds():
                                [ACTION_LOWER_PER_LEG[0], ACTION_UPPER_PER_LEG[1]])  # clipped
 
 
+def test_a_gains_search_spans_the_tasks_gain_box():
+    """With the task argument gain_upper the unit cube's far corner is the narrower box's, not the controller's."""
+    from laelaps_dmc.control.controller import GAIN_LOWER, GAIN_UPPER
+    cap = [5000.0, 45.0, 5000.0, 180.0]
+    top = tune_gait.from_unit(np.ones(7), "same", gains=True, gain_upper=cap)
+    np.testing.assert_allclose(top[3:], cap)
+    np.testing.assert_allclose(tune_gait.from_unit(np.ones(7), "same", gains=True)[3:], GAIN_UPPER)
+    x = np.concatenate([[-0.04, -0.52, 0.06], [2000.0, 40.0, 600.0, 78.0]])
+    np.testing.assert_allclose(tune_gait.from_unit(tune_gait.to_unit(x, "same", True, cap), "same", True, cap), x)
+    assert tune_gait.from_unit(np.zeros(7), "same", True, cap)[3:].tolist() == GAIN_LOWER.tolist()
+
+
 def test_failures_cost_more_than_any_success_and_less_the_further_they_got():
     ok = {"success": True, "cost_of_transport": 1.3, "distance": 4.1}
     assert tune_gait.episode_cost(ok, goal=4.0, failure_cost=5.0) == 1.3
