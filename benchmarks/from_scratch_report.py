@@ -199,6 +199,20 @@ _RUN_DEFINING = ("task", "task_kwargs", "environment_kwargs", "train_physics_tim
                  "prior_weight", "actor_init_scale", "actor_init_std", "actor_warmup_updates")
 
 
+def _non_default_flags(args) -> str:
+    """The flags beyond --runs and --config that differ from their defaults, as the command line gives them."""
+    parser, out = _parser(), ""
+    for name in ("task", "results_dir", "results_csv", "agents_dir", "min_seeds"):
+        value, default = getattr(args, name), parser.get_default(name)
+        same = (os.path.abspath(value) == os.path.abspath(default) if isinstance(value, str) and value
+                and name != "task" else value == default)
+        if not same:
+            shown = ("''" if value == "" else
+                     _relative(value) if isinstance(value, str) and os.path.isabs(value) else value)
+            out += f" --{name} {shown}"
+    return out
+
+
 def ship(median: Dict, rows: List[Dict], agents_dir: str, task: str, results_dir: str) -> str:
     """Writes agents/<AGENT_NAME>/ from the median seed; returns the directory."""
     out = os.path.join(agents_dir, AGENT_NAME)
@@ -296,7 +310,8 @@ def report(args) -> int:
     median = median_row(rows)
     met = sum(r["verdict"]["met"] for r in rows)
     text = [f"# From scratch: {args.config}, {len(rows)} seeds on 10 unseen episodes\n",
-            f"Written by `python benchmarks/from_scratch_report.py --runs {args.runs} --config {args.config}`; "
+            f"Written by `python benchmarks/from_scratch_report.py --runs {args.runs} --config {args.config}"
+            f"{_non_default_flags(args)}`; "
             f"the kept actors on `{args.task}`, seeds {FIRST_SEED}-{FIRST_SEED + EPISODES - 1}, 5 kHz.\n",
             table(rows, median) + "\n",
             f"The issue's target (every goal at CoT <= {TARGET_COT} within {BUDGET_MINUTES:.0f} training minutes, "
@@ -316,6 +331,10 @@ def report(args) -> int:
 
 
 def parse(argv=None):
+    return _check(_parser(), argv)
+
+
+def _parser():
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--runs", required=True, help="the --logdir of sample_efficiency.py --from_scratch")
     parser.add_argument("--config", required=True, help="the race configuration, e.g. sac_same_cot")
@@ -329,6 +348,10 @@ def parse(argv=None):
                         help="every scored seed as a row (campaign from_scratch_race); '' to leave it alone")
     parser.add_argument("--results_dir", default=os.path.join(ROOT, "benchmarks", "results", "from_scratch", "same"),
                         help="where each seed's files and the report go")
+    return parser
+
+
+def _check(parser, argv=None):
     args = parser.parse_args(argv)
     if not os.path.isdir(args.runs):
         parser.error(f"--runs: {args.runs!r} is not a directory")
