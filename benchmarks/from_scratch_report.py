@@ -202,14 +202,13 @@ _RUN_DEFINING = ("task", "task_kwargs", "environment_kwargs", "train_physics_tim
 def _non_default_flags(args) -> str:
     """The flags beyond --runs and --config that differ from their defaults, as the command line gives them."""
     parser, out = _parser(), ""
-    for name in ("task", "results_dir", "results_csv", "agents_dir", "min_seeds"):
+    for name in ("task", "min_seeds", "results_dir", "results_csv", "agents_dir"):
         value, default = getattr(args, name), parser.get_default(name)
-        same = (os.path.abspath(value) == os.path.abspath(default) if isinstance(value, str) and value
-                and name != "task" else value == default)
-        if not same:
-            shown = ("''" if value == "" else
-                     _relative(value) if isinstance(value, str) and os.path.isabs(value) else value)
-            out += f" --{name} {shown}"
+        if name.endswith(("_dir", "_csv")) and value:  # paths: the same file however it is spelt
+            value = _relative(os.path.abspath(value))
+            default = _relative(default)
+        if value != default:
+            out += f" --{name} {value if value != '' else repr('')}"
     return out
 
 

@@ -22,7 +22,7 @@ import numpy as np
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.dirname(HERE))
 
-from laelaps_dmc import suite  # noqa: E402
+from laelaps_dmc import cli, suite  # noqa: E402
 from laelaps_dmc.env import metrics as metrics_lib  # noqa: E402
 from laelaps_dmc.learning.policy import make_policy  # noqa: E402
 
@@ -77,11 +77,9 @@ def main(argv=None):
     parser.add_argument("--seeds", default="100-102", help="episode seeds: FIRST-LAST or a comma list")
     args = parser.parse_args(argv)
     try:
-        task_kwargs = json.loads(args.task_kwargs)
-    except json.JSONDecodeError as e:
-        raise SystemExit(f"--task_kwargs {args.task_kwargs!r} is not JSON: {e}")
-    if not isinstance(task_kwargs, dict):
-        raise SystemExit(f"--task_kwargs {args.task_kwargs!r}: expected a JSON object")
+        task_kwargs = cli.json_dict("task_kwargs", args.task_kwargs)
+    except cli.FlagError as e:
+        raise SystemExit(str(e))
     seeds = parse_seeds(args.seeds)
     try:
         steps = channel_steps(args.task, task_kwargs, args.policy, seeds)
