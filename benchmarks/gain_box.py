@@ -18,7 +18,7 @@ knees). An observer after every 2 ms control tick records the events a gain sett
 and, for information, the joints' RMS tracking error [rad] (a softer loop tracks worse; that is allowed).
 
 Falls, joint-limit hits and growing oscillation count absolutely, over the whole run. Torque saturation and
-mid-swing toe contact are counted after the standing start's first gait cycle (`SETTLE`, 1 s): the settling from
+mid-swing toe contact are counted after the standing start's first gait cycle (`TaskConfig.steady_tick`, T_step = 1 s: the actuation report's and `torque_limit_share`'s window): the settling from
 the standing start saturates the motors at any gains, the trot after it need not. They count as events where their
 share of those ticks exceeds the default gains' share for the same gait and seed by more than `RATE_MARGIN`: a gain
 setting must not make them worse. (At the defaults, 8 s, seed 0, the shares after the first cycle are 0 % and 2.1 %
@@ -48,7 +48,6 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.dirname(HERE))
 
 from laelaps_dmc import suite  # noqa: E402
-from laelaps_dmc.actuation import STEADY_AFTER  # noqa: E402
 from laelaps_dmc.control import kinematics  # noqa: E402
 from laelaps_dmc.control.controller import GAIN_LOWER, GAIN_NAMES, GAIN_UPPER  # noqa: E402
 
@@ -61,9 +60,6 @@ LIMIT_MARGIN = 1e-3  # rad
 SWING_MIDDLE = (0.2, 0.8)  # of T_sw
 GROWTH = 2.0
 RATE_MARGIN = 0.01  # of the ticks
-#: Torque saturation and mid-swing contact are counted after the standing start's first gait cycle (the actuation
-#: report's window): the settling from the standing start saturates the motors at any gains.
-SETTLE = STEADY_AFTER  # s
 TUNED_GAIT = os.path.join(os.path.dirname(HERE), "agents", "tuned_gait", "gait.json")
 EVENTS = ("fall", "joint_limit", "torque_limit", "swing_contact", "growing_oscillation")
 
@@ -92,14 +88,15 @@ class Observer:
         self.planner, self.pv = task.planner, task.pv_timestep
         self.x0, self.y0, self.a = gait.reshape(4, 3).T
         self.tick = 0
+        self.steady_tick = task.config.steady_tick  # 0-based index of the first tick after the first gait cycle
         self.steady_ticks = 0
         self.events = {e: 0 for e in EVENTS}
         self.tau_prev, self.chatter, self.sq_err = None, [], []
 
     def __call__(self, physics):
         t = self.tick * self.pv
+        steady = self.tick >= self.steady_tick
         self.tick += 1
-        steady = t >= SETTLE
         self.steady_ticks += int(steady)
         q = np.array(self.joints.qpos).ravel()
         lo, hi = self.ranges[:, 0], self.ranges[:, 1]

@@ -42,9 +42,6 @@ from laelaps_dmc import statistics  # noqa: E402
 from laelaps_dmc.control import kinematics  # noqa: E402
 from laelaps_dmc.control.legs import ACTUATOR_JOINT_TYPES, LEGS  # noqa: E402
 
-#: The standing start's first gait cycle (T_step = T_sw + T_st = 1 s, as `laelaps_dmc.gait`'s window) [s]: the
-#: torques and errors after it are reported apart, since the settling from the standing start saturates the motors.
-STEADY_AFTER = 1.0
 #: Distance to a joint range's end [rad] that counts as hitting the limit (the gain-box benchmark's).
 LIMIT_MARGIN = 1e-3
 HIPS = np.array([t == "hip" for t in ACTUATOR_JOINT_TYPES])
@@ -94,6 +91,9 @@ class ActuationObserver:
         self._actuators = env.physics.bind(task.robot.actuators)
         self.torque_limit = np.asarray(task.controller.torque_limit, float)
         self.pv_timestep = float(task.pv_timestep)
+        # The standing start's first gait cycle (T_step, eq. 3) is reported apart: its settling saturates the motors
+        # at any gains. The task's own boundary, so this report and `torque_limit_share` count the same ticks.
+        self.steady_tick = int(task.config.steady_tick)
         self.rows: Dict[str, List[np.ndarray]] = {k: [] for k in ("tau", "kp", "kv", "toe_error", "limit_margin",
                                                                   "liftoff")}
         self._planner = task.planner
@@ -116,9 +116,12 @@ class ActuationObserver:
         self.rows["liftoff"].append(self._planner.t_traj(t) < 0.5 * self.pv_timestep)
 
     def arrays(self) -> Dict[str, np.ndarray]:
-        """(n_ticks, 8) per quantity (toe_error: (n_ticks, 4) in LEGS order) and the tick times `t` [s]."""
+        """(n_ticks, 8) per quantity (toe_error: (n_ticks, 4) in LEGS order), the tick times `t` [s] and `steady`
+        (the ticks after the first gait cycle, `TaskConfig.steady_tick` on)."""
         out = {k: np.array(v, float) for k, v in self.rows.items()}
-        out["t"] = (np.arange(len(self.rows["tau"])) + 1) * self.pv_timestep
+        ticks = np.arange(len(self.rows["tau"]))
+        out["t"] = (ticks + 1) * self.pv_timestep
+        out["steady"] = ticks >= self.steady_tick
         return out
 
 
@@ -129,7 +132,7 @@ def episode_summary(arrays: Dict[str, np.ndarray], torque_limit: np.ndarray, rec
         raise ValueError("the episode ran no control tick")
     fraction = np.abs(tau) / torque_limit
     at_limit = np.abs(tau) >= torque_limit - 1e-9
-    steady = arrays["t"] > STEADY_AFTER + 1e-9
+    steady = np.asarray(arrays["steady"], bool)
     out = {}
     for joint, mask in (("hip", HIPS), ("knee", ~HIPS)):
         out[f"peak_torque_fraction_{joint}"] = float(fraction[:, mask].max())

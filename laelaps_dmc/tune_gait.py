@@ -22,9 +22,10 @@ the small initial yaw). The cost of a candidate is the mean over its episodes of
     above `--failure_cost`, and lower the further the robot got, so CMA-ES still sees a slope among failures.
 
 With `--no_torque_limit` an episode in which any motor is at its torque limit on a control tick after the first
-gait cycle (`actuation.STEADY_AFTER`: the standing start saturates the motors at any gains) counts as failed too,
+gait cycle (`TaskConfig.steady_tick`: the standing start saturates the motors at any gains) counts as failed too,
 whatever its distance: the search then finds the best constant that never clips in its steady trot (issue 27's
-"no torque limit hit"). Each episode's record carries the count (`steady_torque_limit_ticks`).
+"no torque limit hit"). Each episode's record carries the task's count (`steady_torque_limit_ticks`, the one
+behind its `torque_limit_share` metric).
 
 The optimiser is CMA-ES from the `cma` package in coordinates scaled to [0, 1] per action bound (so one `--sigma0`
 suits all parameters), seeded by `--seed`: the same flags give the same search.
@@ -127,37 +128,17 @@ def from_unit(z: np.ndarray, space: str, gains: bool = False, gain_upper=None) -
 # --------------------------------------------------------------------------------------------------- episodes
 
 
-class SteadyLimitCounter:
-    """Tick callback counting the control ticks after `actuation.STEADY_AFTER` with a motor at its torque limit."""
-
-    def __init__(self, env):
-        from laelaps_dmc.actuation import STEADY_AFTER
-        self._ctrl = env.physics.bind(env.task.robot.actuators)
-        self._limit = np.asarray(env.task.controller.torque_limit, float) - 1e-9  # the PV law clips at the limit
-        self._first_steady = int(np.floor(STEADY_AFTER / env.task.pv_timestep + 1e-9))  # ticks t <= STEADY_AFTER
-        self._tick, self.ticks = 0, 0
-
-    def __call__(self, physics):
-        self._tick += 1
-        if self._tick > self._first_steady and np.any(np.abs(self._ctrl.ctrl) >= self._limit):
-            self.ticks += 1
-
-
 def run_episode(task: str, action: Sequence[float], seed: int, task_kwargs: Optional[dict] = None,
                 count_limit_ticks: bool = False) -> Dict:
     """One episode of `task` (seed `seed`) under the constant `action`, run to its end (goal, fall, time limit).
 
     Returns plain data (`metrics.episode_record` names): distance [m], cost_of_transport (None when the robot did
     not move forward), speed [m/s], success, fallen, steps, max_abs_yaw [rad], energy_total [J]; with
-    `count_limit_ticks` also steady_torque_limit_ticks (`SteadyLimitCounter`).
+    `count_limit_ticks` also steady_torque_limit_ticks (the task's `steady_limit_ticks`).
     """
     env = suite.load("laelaps", task, task_kwargs={"random": int(seed), **(task_kwargs or {})})
     action = np.asarray(action, float)
     timestep = env.reset()
-    counter = None
-    if count_limit_ticks:
-        counter = SteadyLimitCounter(env)
-        env.add_tick_callback(counter)
     steps, episode_return = 0, 0.0
     while not timestep.last():
         timestep = env.step(action)
@@ -166,8 +147,8 @@ def run_episode(task: str, action: Sequence[float], seed: int, task_kwargs: Opti
     record = metrics.episode_record(env.task.metrics, episode_return, steps)
     keep = ("distance", "cost_of_transport", "speed", "success", "fallen", "steps", "max_abs_yaw", "energy_total")
     out = {"seed": int(seed), **{k: record[k] for k in keep}}
-    if counter is not None:
-        out["steady_torque_limit_ticks"] = counter.ticks
+    if count_limit_ticks:
+        out["steady_torque_limit_ticks"] = int(env.task.steady_limit_ticks)
     return out
 
 

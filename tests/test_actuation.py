@@ -51,7 +51,7 @@ def test_the_steady_window_leaves_out_the_start_and_is_undefined_when_the_episod
     tau[0, 0] = 70.21  # a hip at its limit in the first tick only
     arrays = {"t": t, "tau": tau, "toe_error": np.full((10, 4), 0.002), "kp": np.full((10, 8), 2000.0),
               "kv": np.full((10, 8), 40.0), "limit_margin": np.full((10, 8), 0.5),
-              "liftoff": np.zeros((10, 4), bool)}
+              "liftoff": np.zeros((10, 4), bool), "steady": t > 1.0 + 1e-9}
     limit = np.tile([70.21, 109.76], 4)
     s = actuation.episode_summary(arrays, limit, {"cost_of_transport": float("nan"), "success": True})
     assert s["peak_torque_fraction_hip"] == 1.0 and s["saturated_share_hip"] == pytest.approx(0.1)
@@ -139,7 +139,8 @@ def test_the_task_counts_the_ticks_at_a_torque_limit_that_the_observer_sees():
         summary, arrays, limit = actuation.run_episode("trot_energy_gains", "constant:" + os.path.join(root, name),
                                                        seed=100, task_kwargs={"time_limit": 3.0, "goal_distance": 100.0})
         at_limit = (np.abs(arrays["tau"]) >= limit - 1e-9).any(axis=1)
-        steady = arrays["t"] > actuation.STEADY_AFTER + 1e-9
+        steady = arrays["steady"]
+        assert arrays["t"][steady].min() == pytest.approx(1.0 + 0.002)  # after the first gait cycle, T_step = 1 s
         assert summary["torque_limit_share"] == pytest.approx(at_limit[steady].mean(), abs=1e-12)
         shares[name] = summary["torque_limit_share"]
     assert shares["gait.json"] > 0 and shares["no_clip_gait_local.json"] == 0.0

@@ -25,7 +25,8 @@ def test_events_are_counted_against_the_default_gains():
 def test_the_standing_start_saturates_the_motors_and_the_trot_after_it_does_not(monkeypatch):
     gait = gain_box.gaits()["nominal"]
     steady = gain_box.run(gain_box.DEFAULT, gait, seed=0, seconds=3.0)
-    assert steady["torque_limit_share"] == 0.0  # counted from t = SETTLE: the trot at the default gains
-    monkeypatch.setattr(gain_box, "SETTLE", 0.0)
+    assert steady["torque_limit_share"] == 0.0  # counted after the first gait cycle: the trot at the default gains
+    from laelaps_dmc.env.config import TaskConfig
+    monkeypatch.setattr(TaskConfig, "steady_tick", property(lambda self: 0))  # counted from the first tick
     whole = gain_box.run(gain_box.DEFAULT, gait, seed=0, seconds=3.0)
     assert whole["torque_limit_share"] > 0.01  # the settling from the standing start hits the limits

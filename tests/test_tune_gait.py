@@ -76,7 +76,7 @@ def test_with_no_torque_limit_a_clipping_trot_is_a_failure_counted_as_actuation_
     clean = tune_gait.run_episode("trot_energy_gains", soft, 100, kwargs, count_limit_ticks=True)
     summary, arrays, _ = actuation.run_episode("trot_energy_gains", "constant:" + TUNED_GAINS_FILE, 100,
                                                kwargs)
-    steady = int((arrays["t"] > actuation.STEADY_AFTER + 1e-9).sum())
+    steady = int(arrays["steady"].sum())
     assert clipped["steady_torque_limit_ticks"] == round(summary["saturated_share_hip_steady"] * steady) > 0
     assert clean["steady_torque_limit_ticks"] == 0
     assert "steady_torque_limit_ticks" not in tune_gait.run_episode("trot_energy_gains", gait, 100, kwargs)

@@ -136,6 +136,12 @@ class Trot(composer.Task):
         return self._task_observables
 
     @property
+    def steady_limit_ticks(self) -> int:
+        """PV ticks so far this episode, from `config.steady_tick` on, with a motor at its torque limit (the count
+        behind `torque_limit_share`)."""
+        return self._limit_ticks
+
+    @property
     def pv_timestep(self) -> float:
         """Planner / PV controller period [s] (500 Hz by default)."""
         return self._config.pv_timestep
