@@ -24,6 +24,7 @@ SEEDS=${SEEDS:-0 1 2}
 TREADMILL_SHARE=${TREADMILL_SHARE:-0}
 cd "$(dirname "$0")/.."
 export MUJOCO_GL=${MUJOCO_GL:-egl}
+mkdir -p "$DIR"  # the seeds' logs sit beside their run directories
 for seed in $SEEDS; do
   D="$DIR/terrain_seed$seed"
   RESUME=""
