@@ -419,6 +419,10 @@ def check_flags(f) -> tuple:
     for s in specs:
         try:
             policy_lib.check_policy_spec(s, spec.minimum, spec.maximum)
+            # --task's arguments must fit a policy.pt's agent step, action and observation; the suite's conditions
+            # take them from the policy (robustness.policy_task_kwargs).
+            if f.suite is None:
+                policy_lib.check_interface(s, env.task.config, s)
         except (ValueError, FileNotFoundError) as e:
             raise cli.FlagError(f"--policy entry {s!r}: {e}") from None
     return specs, policy_labels(specs), task_kwargs, env

@@ -32,7 +32,7 @@ import numpy as np
 from absl import flags
 
 from laelaps_dmc import cli
-from laelaps_dmc.learning.policy import Policy, load_policy
+from laelaps_dmc.learning.policy import Policy, interface, load_policy
 
 INPUT_NAME, OUTPUT_NAME = "observation", "action"
 #: Opset and IR version: old enough for the onnxruntime of a robot's Linux image (1.12 and later), new enough for Gemm
@@ -133,6 +133,8 @@ def metadata(policy: Policy) -> dict:
         "observation_keys": json.dumps(list(policy.observation_keys)),
         "action_low": json.dumps(policy.action_low.tolist()), "action_high": json.dumps(policy.action_high.tolist()),
         "action_units": "m: (x0, y0, a) per leg, legs RF, RH, LF, LH",
+        # How the robot must run it: the agent step [s], the action's legs, the IMU history (policy.INTERFACE_KWARGS).
+        "interface": json.dumps(interface(policy.config.get("task_kwargs"))),
     }
 
 

@@ -74,30 +74,58 @@ def check_conditions(names: Optional[Sequence[str]]) -> List[str]:
     return names
 
 
+def check_task_kwargs(task_kwargs: Optional[Dict], conditions: Sequence[str]) -> Dict:
+    """The task arguments given for every condition (e.g. a gains policy's `action_blend`); ValueError naming any
+    that would change a condition itself (its slope, bumps, randomisation, push or belt)."""
+    task_kwargs = dict(task_kwargs or {})
+    clash = sorted({k for n in conditions for k in CONDITIONS[n].task_kwargs} & set(task_kwargs))
+    if clash:
+        raise ValueError(f"task arguments {clash} are set by the conditions themselves; drop them (the conditions' "
+                         f"own arguments: {', '.join(f'{n} {dict(CONDITIONS[n].task_kwargs)}' for n in conditions)})")
+    return task_kwargs
+
+
+def policy_task_kwargs(spec) -> Dict:
+    """The task arguments a policy brings to every condition: how it meets a task (its agent step, its action's
+    layout, its observation; `policy.INTERFACE_KWARGS`) as trained, from a policy.pt or an exported .onnx. {} for
+    the constant and named policies."""
+    from laelaps_dmc.learning import policy as policy_lib
+    return policy_lib.interface_kwargs(spec)
+
+
 def run_suite(evaluate_fn, specs: Sequence[str], labels: Sequence[str], conditions: Sequence[str], episodes: int,
               seed: int, replicates: int = 1, perturbation: float = 0.0, num_workers: int = 1, progress: bool = False,
-              resamples: int = statistics.DEFAULT_RESAMPLES, bootstrap_seed: int = 0) -> List[Dict]:
+              resamples: int = statistics.DEFAULT_RESAMPLES, bootstrap_seed: int = 0,
+              task_kwargs: Optional[Dict] = None) -> List[Dict]:
     """Every policy under every condition: one entry per policy with its per-condition results and its summary.
 
+    Each condition runs with its own task arguments, a policy.pt's `policy_task_kwargs` (a policy trained with a
+    0.1 s agent step acts every 0.1 s under every condition) and `task_kwargs` (`check_task_kwargs`).
+
     evaluate_fn: `laelaps_dmc.evaluate.evaluate` (passed in: that command calls this module)."""
+    task_kwargs = check_task_kwargs(task_kwargs, conditions)
     out = []
     for spec, label in zip(specs, labels):
         per_condition = {}
+        own = policy_task_kwargs(spec)
         for name in conditions:
             c = CONDITIONS[name]
-            r = evaluate_fn(c.task, spec, episodes, seed, dict(c.task_kwargs), num_workers, resamples, bootstrap_seed,
+            kwargs = {**c.task_kwargs, **own, **task_kwargs}
+            r = evaluate_fn(c.task, spec, episodes, seed, kwargs, num_workers, resamples, bootstrap_seed,
                             label=f"{label} / {name}", replicates=replicates, perturbation=perturbation,
                             progress=progress)
-            per_condition[name] = condition_result(r, c)
+            per_condition[name] = condition_result(r, c, kwargs)
         out.append({"label": label, "policy": str(spec), "conditions": per_condition,
                     "summary": policy_summary(per_condition)})
     return out
 
 
-def condition_result(result: Dict, condition: Condition) -> Dict:
-    """One evaluate entry without its per-step traces: the task, its arguments, the episodes' records, the means."""
+def condition_result(result: Dict, condition: Condition, task_kwargs: Optional[Dict] = None) -> Dict:
+    """One evaluate entry without its per-step traces: the task, the arguments it ran with (the condition's unless
+    `task_kwargs` is given), the episodes' records, the means."""
     episodes = [{k: v for k, v in e.items() if k != "trace"} for e in result["episodes"]]
-    return {"task": condition.task, "task_kwargs": dict(condition.task_kwargs), "description": condition.description,
+    kwargs = dict(condition.task_kwargs if task_kwargs is None else task_kwargs)
+    return {"task": condition.task, "task_kwargs": kwargs, "description": condition.description,
             "seeds": result["seeds"], "replicates": result["replicates"], "perturbation": result["perturbation"],
             "episodes": episodes, "summary": result["summary"], "ci95": result["ci95"]}
 
@@ -192,9 +220,14 @@ def run_command(evaluate_fn, f, specs: Sequence[str], labels: Sequence[str], com
     if protocol["replicates"] > 1 and not protocol["perturbation"]:
         raise cli.FlagError(f"--replicates={protocol['replicates']} needs --perturbation > 0 (unperturbed replicates "
                             "are the same episode)")
+    task_kwargs = cli.json_dict("task_kwargs", f.task_kwargs)  # a FlagError of its own when not a JSON object
+    try:
+        task_kwargs = check_task_kwargs(task_kwargs, conditions)
+    except ValueError as e:
+        raise cli.FlagError(f"--task_kwargs: {e}") from None
     results = run_suite(evaluate_fn, specs, labels, conditions, protocol["episodes"], protocol["seed"], protocol["replicates"],
                         protocol["perturbation"] if protocol["replicates"] > 1 else 0.0, f.num_workers, f.progress,
-                        f.bootstrap_resamples, f.bootstrap_seed)
+                        f.bootstrap_resamples, f.bootstrap_seed, task_kwargs=task_kwargs)
     print(summary_table(results))
     for r in results:
         m = r["summary"]

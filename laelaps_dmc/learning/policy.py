@@ -33,8 +33,9 @@ dm-control than the installed one: from its "versions" entry, else its config's,
 from __future__ import annotations
 
 import json
+import math
 import os
-from typing import Any, Callable, Mapping, Optional
+from typing import Any, Callable, Dict, Mapping, Optional
 
 import numpy as np
 import torch
@@ -253,12 +254,70 @@ def make_policy(spec, env, seed: Optional[int] = None) -> PolicyFn:
     if isinstance(spec, (str, os.PathLike)) and os.fspath(spec).endswith(ONNX_SUFFIX):
         return onnx_policy(os.fspath(spec), env)
     policy = load_policy(spec)
+    check_interface(policy, env.task.config, os.fspath(spec))
     size = int(np.prod(env.action_spec().shape))
-    if policy.action_dim != size:  # e.g. trained with leg_groups: name the task arguments that give its action
-        trained = {k: v for k, v in (policy.config.get("task_kwargs") or {}).items() if k == "leg_groups"}
-        raise ValueError(f"policy {os.fspath(spec)} acts with {policy.action_dim} numbers, this task takes {size}"
-                         + (f"; it was trained with task arguments {trained}: pass them" if trained else ""))
+    if policy.action_dim != size:  # e.g. a gains policy on a task without the gains
+        raise ValueError(f"policy {os.fspath(spec)} acts with {policy.action_dim} numbers, this task takes {size} "
+                         f"(it was trained on {policy.task_name!r})")
     return policy
+
+
+#: Task arguments that fix how a policy meets its task rather than the world it acts in: the action's layout
+#: (`leg_groups`), the agent step (`control_timestep`) and the observation (eq. 11's `history` of frames every
+#: `observation_period`, and the optional `step_progress`). A policy trained with one value acts wrongly under
+#: another, silently where the sizes still match (an agent step of 0.1 s run at 0.5 s), so it runs only where its
+#: training task's values hold.
+INTERFACE_KWARGS = ("leg_groups", "control_timestep", "history", "observation_period", "step_progress")
+
+
+def interface(trained_task_kwargs: Optional[Mapping]) -> Dict:
+    """Every `INTERFACE_KWARGS` value of a training run with task arguments `trained_task_kwargs` (`TaskConfig`'s
+    default where it gave none): what `export` writes into an ONNX file for the robot."""
+    from laelaps_dmc.env.config import TaskConfig
+    default, given = TaskConfig(), dict(trained_task_kwargs or {})
+    return {k: given.get(k, getattr(default, k)) for k in INTERFACE_KWARGS}
+
+
+def _trained_interface(spec) -> Optional[Dict]:
+    """`interface` of the policy `spec` (a `Policy`, a policy.pt, or an .onnx that `export` wrote); None for the
+    constant and named policies and for an .onnx exported before the file recorded it."""
+    if isinstance(spec, Policy):
+        return interface(spec.config.get("task_kwargs"))
+    if is_policy_file(spec):
+        return interface(load_policy(spec).config.get("task_kwargs"))
+    if isinstance(spec, (str, os.PathLike)) and os.fspath(spec).endswith(ONNX_SUFFIX):
+        text = _onnx_session(os.fspath(spec)).get_modelmeta().custom_metadata_map.get("interface")
+        return {k: v for k, v in json.loads(text).items() if k in INTERFACE_KWARGS} if text else None
+    return None
+
+
+def interface_kwargs(spec) -> Dict:
+    """The `INTERFACE_KWARGS` the policy `spec` was trained with where they differ from `TaskConfig`'s defaults: the
+    task arguments it needs to act as trained. {} for the constant and named policies."""
+    from laelaps_dmc.env.config import TaskConfig
+    default = TaskConfig()
+    return {k: v for k, v in (_trained_interface(spec) or {}).items() if not _same(v, getattr(default, k))}
+
+
+def check_interface(spec, config, label: str) -> None:
+    """ValueError naming every `INTERFACE_KWARGS` value of the task `config` (a `TaskConfig`) that differs from the
+    one the policy `spec` was trained with, and the task arguments that give the trained ones. Nothing to check for
+    the constant and named policies (they act the same at any agent step)."""
+    trained = _trained_interface(spec)
+    if trained is None:
+        return
+    wrong = {k: (v, getattr(config, k)) for k, v in trained.items() if not _same(v, getattr(config, k))}
+    if wrong:
+        detail = ", ".join(f"{k}={task!r} (trained with {was!r})" for k, (was, task) in wrong.items())
+        raise ValueError(f"policy {label} does not fit this task: {detail}; pass the task arguments "
+                         f"{json.dumps({k: was for k, (was, _) in wrong.items()})}")
+
+
+def _same(a, b) -> bool:
+    if isinstance(a, (int, float)) and not isinstance(a, bool) and isinstance(b, (int, float)) \
+            and not isinstance(b, bool):
+        return math.isclose(float(a), float(b), rel_tol=1e-9, abs_tol=1e-12)
+    return a == b
 
 
 # ---------------------------------------------------------------------------------------- constant:PATH.json
@@ -296,6 +355,7 @@ def _onnx_session(path: str):
 def onnx_policy(path: str, env) -> PolicyFn:
     """The exported actor of `path` in onnxruntime: the flat eq. (11) observation in, the action [m] out (float32
     inside, as on the robot), clipped to `env`'s bounds like a policy.pt's."""
+    check_interface(path, env.task.config, path)
     session = _onnx_session(path)
     spec = env.action_spec()
     inputs, outputs = session.get_inputs()[0], session.get_outputs()[0]
@@ -310,6 +370,15 @@ def onnx_policy(path: str, env) -> PolicyFn:
         action = session.run(None, {name: flat})[0][0].astype(np.float64)
         return np.clip(action, spec.minimum, spec.maximum)
     return act
+
+
+def is_policy_file(spec) -> bool:
+    """Whether `spec` names a policy.pt (not "nominal", "random", a callable, `constant:PATH.json` or an .onnx)."""
+    if callable(spec) or not isinstance(spec, (str, os.PathLike)):
+        return False
+    spec = os.fspath(spec)
+    return bool(spec) and spec not in NAMED_POLICIES and not spec.startswith(CONSTANT_PREFIX) \
+        and not spec.endswith(ONNX_SUFFIX)
 
 
 def check_policy_spec(spec, lower=None, upper=None) -> None:
