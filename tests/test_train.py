@@ -459,7 +459,7 @@ def test_a_run_on_a_grouped_action_ships_a_policy_of_that_size_that_asks_for_its
     assert load_policy(path).action_dim == 3
     grouped = suite.load("laelaps", "trot_energy", task_kwargs={"random": 0, "leg_groups": "same"})
     assert policy_lib.make_policy(path, grouped)(flatten_observation(grouped.reset().observation)).shape == (3,)
-    with pytest.raises(ValueError, match=r"acts with 3 numbers, this task takes 12.*'leg_groups': 'same'"):
+    with pytest.raises(ValueError, match=r"leg_groups='leg' \(trained with 'same'\).*\{\"leg_groups\": \"same\"\}"):
         evaluate.evaluate("trot_energy", path, episodes=1, task_kwargs={"time_limit": 1.0})
     # Evaluated grouped, its trace holds the actions as the planner took them (one triple per leg) and plots.
     report = evaluate.evaluate("trot_energy", path, episodes=1, task_kwargs={"time_limit": 1.0, "leg_groups": "same"})
