@@ -22,6 +22,11 @@ KWARGS=${KWARGS:-'{"privileged_state": true, "imu_noise": 1.0}'}
 SEEDS=${SEEDS:-0 1 2}
 # The share of episodes on the changing treadmill (train --treadmill_share; 0 = none, the first recipe).
 TREADMILL_SHARE=${TREADMILL_SHARE:-0}
+# Agent steps between the evaluations at the curriculum's top level (2000 steps = 1000 s of simulation at the
+# paper's 0.5 s agent step; with "control_timestep": 0.1 in KWARGS, 10000 steps are the same simulated time).
+EVAL_EVERY=${EVAL_EVERY:-2000}
+# A cap on the training wall-clock in seconds (train --max_train_seconds; 0 = none, STEPS alone ends the run).
+MAX_TRAIN_SECONDS=${MAX_TRAIN_SECONDS:-0}
 cd "$(dirname "$0")/.."
 export MUJOCO_GL=${MUJOCO_GL:-egl}
 mkdir -p "$DIR"  # the seeds' logs sit beside their run directories
@@ -32,7 +37,7 @@ for seed in $SEEDS; do
   LOG="$DIR/terrain_seed$seed.log"
   python -m laelaps_dmc.train --task "$TASK" --seed "$seed" --logdir "$D" --total_steps "$STEPS" \
       --task_kwargs "$KWARGS" --preset sample_efficient --prior_weight 0.1 \
-      --keep_best return --eval_every 2000 --eval_episodes 5 --torch_threads 1 --noprogress \
+      --keep_best return --eval_every "$EVAL_EVERY" --max_train_seconds "$MAX_TRAIN_SECONDS" --eval_episodes 5 --torch_threads 1 --noprogress \
       --treadmill_share "$TREADMILL_SHARE" $RESUME 2>&1 | tee -a "$LOG"
   # A run stopped by a signal exits 0 with its checkpoint written: stop here rather than start the next seed.
   if tail -n 3 "$LOG" | grep -q "stopped by signal"; then

@@ -174,7 +174,9 @@ def test_evaluate_runs_the_exported_file_as_the_robot_would(shipped_onnx, tmp_pa
 def test_a_terrain_agent_runs_the_robustness_suite_from_its_onnx_file(tmp_path):
     """Issue 26: the robust agent's export runs the benchmark. The terrain agent's critic read privileged state in
     training; its actor, and so the ONNX file, reads only the IMU, so the suite's plain tasks feed it unchanged and
-    it trots as the policy.pt does (same goal, CoT within 1 %: float32 inside against float64)."""
+    it trots as the policy.pt does: the same goal, and the same CoT within float32's reach. On level ground float32
+    against float64 moves the CoT by 0.1 %; on bumps each contact amplifies the difference (1.4 % on seed 100's 2 cm
+    ground, measured 2026-12-24), so rough ground is held to 3 %."""
     from laelaps_dmc import evaluate, robustness
     pt = os.path.join(ROOT, "benchmarks", "results", "terrain_agent", "seed0_60000steps", "best_policy.pt")
     onnx_path = str(tmp_path / "terrain.onnx")
@@ -182,9 +184,9 @@ def test_a_terrain_agent_runs_the_robustness_suite_from_its_onnx_file(tmp_path):
     rows = robustness.run_suite(evaluate.evaluate, [pt, onnx_path], ["pt", "onnx"], ["flat", "rough_2cm"],
                                 episodes=1, seed=100, resamples=200)
     by_label = {r["label"]: r for r in rows}
-    for name in ("flat", "rough_2cm"):
+    for name, rel in (("flat", 0.01), ("rough_2cm", 0.03)):
         pt_summary = by_label["pt"]["conditions"][name]["summary"]
         onnx_summary = by_label["onnx"]["conditions"][name]["summary"]
         assert onnx_summary["success"]["mean"] == pt_summary["success"]["mean"] == 1.0
         assert onnx_summary["cost_of_transport"]["mean"] == pytest.approx(pt_summary["cost_of_transport"]["mean"],
-                                                                          rel=0.01)
+                                                                          rel=rel)
