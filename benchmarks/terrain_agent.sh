@@ -37,7 +37,8 @@ for seed in $SEEDS; do
   LOG="$DIR/terrain_seed$seed.log"
   python -m laelaps_dmc.train --task "$TASK" --seed "$seed" --logdir "$D" --total_steps "$STEPS" \
       --task_kwargs "$KWARGS" --preset sample_efficient --prior_weight 0.1 \
-      --keep_best return --eval_every "$EVAL_EVERY" --max_train_seconds "$MAX_TRAIN_SECONDS" --eval_episodes 5 --torch_threads 1 --noprogress \
+      --keep_best return --eval_every "$EVAL_EVERY" --max_train_seconds "$MAX_TRAIN_SECONDS" --eval_episodes 5 \
+      --torch_threads 1 --noprogress \
       --treadmill_share "$TREADMILL_SHARE" $RESUME 2>&1 | tee -a "$LOG"
   # A run stopped by a signal exits 0 with its checkpoint written: stop here rather than start the next seed.
   if tail -n 3 "$LOG" | grep -q "stopped by signal"; then
