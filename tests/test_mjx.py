@@ -148,17 +148,20 @@ def test_energy_and_every_reward_variant_equal_the_numpy_ones():
                              params.torque_constant, params.resistance)
     np.testing.assert_allclose(got, (want.mechanical, want.electrical, want.joint_accel_integral), rtol=1e-12)
     assert set(lmjx.JAX_REWARDS) == set(rewards.REWARDS), "every registry variant needs a JAX twin"
-    weights, fall_weights = rewards.RewardWeights(), rewards.RewardWeights(w_fall=50.0, w_torque_limit=10.0)
+    weights, fall_weights = rewards.RewardWeights(), rewards.RewardWeights(w_fall=50.0, w_torque_limit=10.0,
+                                                                             w_action_rate=3.0)
     reward_by_index = jax.jit(lmjx.reward_by_index)  # one compilation for every variant: the index is data
     for _ in range(20):
         record = rewards.StepRecord(e_act=rng.uniform(0, 200), e_el=rng.uniform(0, 100),
                                     joint_accel_integral=rng.uniform(0, 3e4), dx=rng.normal(0, 0.2),
                                     abs_y_prev=abs(rng.normal(0, 0.1)), abs_y_now=abs(rng.normal(0, 0.1)),
                                     dx_ep=rng.normal(0.5, 1.0), failed=bool(rng.integers(0, 2)),
-                                    weight=rng.uniform(300, 500), torque_excess_integral=rng.uniform(0, 0.1))
+                                    weight=rng.uniform(300, 500), torque_excess_integral=rng.uniform(0, 0.1),
+                                    action_change_sq=rng.uniform(0, 2))
         jax_record = lmjx.Record(**{k: jnp.asarray(getattr(record, k)) for k in lmjx.Record._fields})
         for index, name in enumerate(lmjx.JAX_REWARD_NAMES):
-            priced = {**params.weights, "w_fall": jnp.asarray(50.0), "w_torque_limit": jnp.asarray(10.0)}
+            priced = {**params.weights, "w_fall": jnp.asarray(50.0), "w_torque_limit": jnp.asarray(10.0),
+                      "w_action_rate": jnp.asarray(3.0)}
             for w, jax_w in ((weights, params.weights), (fall_weights, priced)):
                 reward, channels = rewards.get(name)(record, w)
                 got_reward, got_channels = reward_by_index(jnp.asarray(index), jax_record, jax_w)
@@ -343,6 +346,7 @@ def test_options_only_the_mujoco_backend_runs_are_refused_by_name():
                          ({"privileged_state": True}, "privileged_state"),
                          ({"swing_profile": "speed_matched"}, "swing_profile"), ({"leg_groups": "same"}, "leg_groups"),
                          ({"gain_upper": [5000, 45, 5000, 180]}, "gain_upper"),
-                         ({"torque_limit_termination": 0.5}, "torque_limit_termination")):
+                         ({"torque_limit_termination": 0.5}, "torque_limit_termination"),
+                         ({"w_action_rate": 1.0}, "w_action_rate")):
         with pytest.raises(ValueError, match=f"{name}=.*MuJoCo backend only"):
             mjx_model.task_params("trot_energy", kwargs)

@@ -77,6 +77,18 @@ def test_a_torque_limit_cost_prices_the_torque_beyond_the_soft_limit_in_every_va
         assert fn(STEP, priced)[1]["torque_limit"] == 0.0, name  # nothing beyond the soft limit: no cost
 
 
+def test_an_action_rate_cost_prices_the_squared_action_change_in_every_variant():
+    priced = RewardWeights(w_action_rate=2.0)
+    changed = dataclasses.replace(STEP, action_change_sq=0.25)  # e.g. one component moved half its box's width
+    for name in rewards.REWARDS:
+        fn = rewards.get(name)
+        reward, ch = fn(changed, priced)
+        assert ch["action_rate"] == pytest.approx(-0.5), name
+        assert reward == pytest.approx(fn(changed, W)[0] - 0.5), name
+        assert "action_rate" not in fn(changed, W)[1], name  # no weight: the paper's reward
+        assert fn(STEP, priced)[1]["action_rate"] == 0.0, name  # the same action again: no cost
+
+
 def test_registry_names_and_channels():
     assert set(rewards.REWARDS) == {"energy_total", "energy_mechanical", "progress", "joint_accel", "energy_cot"}
     assert rewards.channels("energy_total") == ("x", "y", "energy")
@@ -86,6 +98,7 @@ def test_registry_names_and_channels():
 
 
 @pytest.mark.parametrize("field,value", [("w_en", -1.0), ("w_x", float("nan")), ("eps", 0.0), ("w_fall", -5.0),
+                                         ("w_action_rate", -1.0),
                                          ("soft_torque_limit", 0.0), ("soft_torque_limit", 1.5)])
 def test_bad_weights_are_refused(field, value):
     with pytest.raises(ValueError, match=field):

@@ -318,6 +318,27 @@ def test_the_torque_limit_cost_is_the_torque_beyond_the_soft_limit_over_the_step
     assert min(paid) < 0.0  # the start loads some motor beyond half its limit
 
 
+def test_the_action_rate_cost_is_the_squared_change_of_the_agents_action_as_shares_of_its_box():
+    """Nothing on an episode's first step or for a repeated action; the change against the previous step otherwise,
+    on the agent's own (grouped) action."""
+    env = _env("trot_energy", task_kwargs={"w_action_rate": 4.0, "leg_groups": "same"})
+    assert "reward_action_rate" in env.task.metric_keys
+    lower, upper, _ = env.task.action_layout
+    nominal = env.task.nominal_action
+    moved = nominal.copy()
+    moved[2] = lower[2] + 0.75 * (upper[2] - lower[2])
+    share = (moved[2] - nominal[2]) / (upper[2] - lower[2])
+    paid = []
+    for action in (nominal, nominal, moved, nominal):
+        ts = env.step(action)
+        paid.append(env.task.metrics["reward_action_rate"])
+        assert ts.reward == pytest.approx(sum(v for k, v in env.task.metrics.items() if k.startswith("reward_")))
+    assert paid == pytest.approx([0.0, 0.0, -4.0 * share ** 2, -4.0 * share ** 2], rel=1e-12, abs=1e-12)
+    env.reset()
+    env.step(moved)  # a new episode's first step: no previous action to change from
+    assert env.task.metrics["reward_action_rate"] == 0.0
+
+
 def test_a_fall_cost_is_paid_on_the_falling_step_only():
     env = _env("treadmill_trot_energy", task_kwargs={"belt_speed": 2.0, "w_fall": 50.0})
     assert "reward_fall" in env.task.metric_keys

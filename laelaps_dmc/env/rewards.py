@@ -31,6 +31,13 @@ With `w_torque_limit` > 0 (beyond the paper; 0 by default) every variant also pa
 over the step's 8 actuated joints, legged_gym's `torque_limits` term (`_reward_torque_limits`: the torque beyond
 a share of each motor's limit, summed over the joints, times its scale and dt), so that a learner sees the torque
 limit it would otherwise trade for energy (issue 27: a gains learner raises the damping until a hip clips).
+With `w_action_rate` > 0 (beyond the paper; 0 by default) every variant also pays
+    rew_action_rate = -w_action_rate sum_j ((a_j - a_prev,j) / (upper_j - lower_j))^2
+over the action's components, each change measured as a share of its box's width (so one weight prices a metre of
+x0 and a N m/rad of gain alike), nothing on an episode's first step. legged_gym's `action_rate` term
+(`_reward_action_rate`: the squared change of the actions between two policy steps, times its scale): a feedback
+policy that acts often pays for the set-point jumps its changes make (issue 26: at a 0.1 s agent step the actor
+chattered at the torque limits).
 
 To add a variant, write one function with this signature and add it to `REWARDS` (docs/extending.md).
 """
@@ -57,6 +64,9 @@ class StepRecord:
       torque_excess_integral: integral of sum_i max(|tau_i| - soft_torque_limit tau_max,i, 0) over the step's 8
         actuated joints [N m s] (the PV torques as applied, held over each 2 ms tick); 0 where no weight needs it.
       weight: the robot's weight m g [N] (the CoT's denominator per metre); 0 where no variant needs it.
+      action_change_sq: sum_j ((a_j - a_prev,j) / (upper_j - lower_j))^2 over the agent's action components, the
+        step's action change against the previous step's as shares of the action box (dimensionless); 0 on an
+        episode's first step and where no weight needs it.
     """
 
     e_act: float = 0.0
@@ -69,6 +79,7 @@ class StepRecord:
     failed: bool = False
     weight: float = 0.0
     torque_excess_integral: float = 0.0
+    action_change_sq: float = 0.0
 
     @property
     def e_tot(self) -> float:
@@ -95,6 +106,8 @@ class RewardWeights:
       soft_torque_limit: the share of each motor's torque limit above which `w_torque_limit` prices the torque
         (0.9, as the legged_gym-style configurations that use the term; 1 would price nothing, since the PV law
         saturates at the limit).
+      w_action_rate: weight of the squared action change between agent steps, as shares of the action box
+        [reward units] (beyond the paper; 0: no such term and no `action_rate` channel).
     """
 
     w_x: float = 35.0
@@ -106,6 +119,7 @@ class RewardWeights:
     w_fall: float = 0.0
     w_torque_limit: float = 0.0
     soft_torque_limit: float = 0.9
+    w_action_rate: float = 0.0
 
     def __post_init__(self):
         for field in dataclasses.fields(self):
@@ -130,12 +144,15 @@ def progress_terms(step: StepRecord, w: RewardWeights) -> Dict[str, float]:
 
 def penalty_terms(step: StepRecord, w: RewardWeights) -> Dict[str, float]:
     """The optional costs every variant pays (the module docstring), each present only where its weight is > 0:
-    {"fall": -w_fall on the failing step, else 0; "torque_limit": -w_torque_limit * torque_excess_integral}."""
+    {"fall": -w_fall on the failing step, else 0; "torque_limit": -w_torque_limit * torque_excess_integral;
+    "action_rate": -w_action_rate * action_change_sq}."""
     terms = {}
     if w.w_fall > 0:
         terms["fall"] = -w.w_fall if step.failed else 0.0
     if w.w_torque_limit > 0:
         terms["torque_limit"] = -w.w_torque_limit * step.torque_excess_integral
+    if w.w_action_rate > 0:
+        terms["action_rate"] = -w.w_action_rate * step.action_change_sq
     return terms
 
 
@@ -203,5 +220,5 @@ def get(name: str) -> RewardFn:
 
 def channels(name: str, weights: RewardWeights = RewardWeights()) -> Tuple[str, ...]:
     """The channel names of reward `name` under `weights` (from one call on an all-zero step: the functions are
-    pure; a penalty weight > 0 adds its channel, `fall` or `torque_limit`)."""
+    pure; a penalty weight > 0 adds its channel, `fall`, `torque_limit` or `action_rate`)."""
     return tuple(get(name)(StepRecord(), weights)[1])

@@ -75,6 +75,7 @@ class Trot(composer.Task):
         self._build_observables()
         self._metrics = types.MappingProxyType({})
         self._action = self.full_nominal_action
+        self._previous_agent_action, self._action_change_sq = None, 0.0  # `w_action_rate`'s memory
         self._reward = 0.0
         self._failed = self._reached_goal = self._limit_ended = False
 
@@ -323,6 +324,7 @@ class Trot(composer.Task):
         self._controller.reset()  # the first action acts at once (no last action to take over from)
         self._meter.reset()
         self._x_start = None  # set after the arena hooks ran (belt reset): see `_position`
+        self._previous_agent_action = None  # the first step's action changes nothing (`w_action_rate`)
         self._max_abs_yaw = abs(yaw)
         self._reward = 0.0
         self._failed = self._reached_goal = self._limit_ended = False
@@ -355,6 +357,7 @@ class Trot(composer.Task):
     # --- one agent step ---------------------------------------------------------------------------------------------
     def before_step(self, physics, action, random_state):
         self._action = self.validate_action(action)
+        self._action_change_sq = self._measure_action_change(action)
         if self._x_start is None:
             self._x_start, _ = self._position(physics)
             self._z_start = float(physics.bind(self._robot.trunk).xpos[2])
@@ -363,6 +366,18 @@ class Trot(composer.Task):
         self._targets = self._controller.plan(self._tick_count, self._action[:12])
         self._tick = 0
         self._substep = 0
+
+    def _measure_action_change(self, action) -> float:
+        """sum_j ((a_j - a_prev,j) / (upper_j - lower_j))^2 of the agent's (clipped, grouped) action against the
+        previous step's (`rewards.StepRecord.action_change_sq`); 0 on an episode's first step and without a weight."""
+        if not self._config.weights.w_action_rate > 0:
+            return 0.0
+        lower, upper, _ = self.action_layout
+        agent_action = np.clip(np.asarray(action, np.float64).reshape(lower.shape), lower, upper)
+        previous, self._previous_agent_action = self._previous_agent_action, agent_action
+        if previous is None:
+            return 0.0
+        return float(np.sum(((agent_action - previous) / (upper - lower)) ** 2))
 
     def _apply_action_gains(self) -> None:
         """Sets the PV gains the step's action carries before it is planned (none here; see `GainTrot`)."""
@@ -405,7 +420,8 @@ class Trot(composer.Task):
                                   joint_accel_integral=energy.joint_accel_integral, dx=x - self._x_prev,
                                   abs_y_prev=abs(self._y_prev), abs_y_now=abs(y), dx_ep=dx_ep, failed=self._failed,
                                   weight=self._mass * energy_lib.GRAVITY,
-                                  torque_excess_integral=self._torque_excess_integral())
+                                  torque_excess_integral=self._torque_excess_integral(),
+                                  action_change_sq=self._action_change_sq)
         self._reward, channels = self._reward_fn(step, self._config.weights)
         self._metrics = types.MappingProxyType(self._step_metrics(physics, step, energy, channels, y))
 

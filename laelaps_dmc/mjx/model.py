@@ -152,6 +152,9 @@ def task_params(task_name: str, task_kwargs: Optional[Dict[str, Any]] = None, mo
                       ("torque_limit_termination", 0.0)):
         if getattr(config, name) != off:
             raise ValueError(f"the MJX backend does not run {name}={getattr(config, name)!r} (MuJoCo backend only)")
+    if config.weights.w_action_rate:
+        raise ValueError(f"the MJX backend does not run w_action_rate={config.weights.w_action_rate!r} (its agent "
+                         "step keeps no previous action; MuJoCo backend only)")
     if config.leg_groups != "leg":
         raise ValueError(f"the MJX backend takes eq. (10)'s action, one (x0, y0, a) per leg, not "
                          f"leg_groups={config.leg_groups!r} (MuJoCo backend only)")

@@ -29,6 +29,7 @@ class Record(NamedTuple):
     failed: Any
     weight: Any
     torque_excess_integral: Any
+    action_change_sq: Any
 
     @property
     def e_tot(self):
@@ -43,7 +44,8 @@ def _penalty_terms(r: Record, w):
     # Always computed (the weights are data here): each is 0 where its weight is 0, and `Trot.metric_keys` names it
     # only where the weight is > 0, as `rewards.penalty_terms` does.
     return {"fall": jnp.where(r.failed, -w["w_fall"], 0.0),
-            "torque_limit": -w["w_torque_limit"] * r.torque_excess_integral}
+            "torque_limit": -w["w_torque_limit"] * r.torque_excess_integral,
+            "action_rate": -w["w_action_rate"] * r.action_change_sq}
 
 
 def _energy_per_distance(energy, r: Record, w):
@@ -68,7 +70,7 @@ JAX_REWARDS = {
     "energy_cot": lambda r, w: _total({**_progress_terms(r, w), "energy": -w["w_cot"] * r.e_tot / r.weight}, r, w),
 }
 #: Every channel of every variant (a variant leaves the others at 0).
-_EVERY_PENALTY = rewards.RewardWeights(w_fall=1.0, w_torque_limit=1.0)  # weights that name every optional channel
+_EVERY_PENALTY = rewards.RewardWeights(w_fall=1.0, w_torque_limit=1.0, w_action_rate=1.0)  # weights that name every optional channel
 ALL_CHANNELS = tuple(dict.fromkeys(c for name in JAX_REWARD_NAMES for c in rewards.channels(name, _EVERY_PENALTY)))
 
 

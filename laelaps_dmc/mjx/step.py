@@ -115,7 +115,8 @@ def step_one(model, params: Params, static: Static, state: State, action):
     excess = jnp.maximum(jnp.abs(taus) - params.weights["soft_torque_limit"] * params.torque_limit, 0.0)
     record = Record(e_act=e_act, e_el=e_el, joint_accel_integral=jai, dx=x - x_prev, abs_y_prev=jnp.abs(y_prev),
                     abs_y_now=jnp.abs(y), dx_ep=dx_ep, failed=failed, weight=params.mass * GRAVITY,
-                    torque_excess_integral=excess.sum() * params.pv_timestep)
+                    torque_excess_integral=excess.sum() * params.pv_timestep,
+                    action_change_sq=jnp.zeros_like(x))  # `w_action_rate` is MuJoCo-backend only (`task_params`)
     reward, channels = reward_by_index(params.reward_index, record, params.weights)
     # `Trot._steady_limit_ticks` / `_torque_limit_share`: ticks at a limit after the first gait cycle.
     steady = state.tick_count + jnp.arange(static.ticks_per_step) >= static.steady_tick
