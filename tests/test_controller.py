@@ -121,3 +121,41 @@ def test_a_blend_moves_the_gains_and_leaves_a_constant_action_alone():
     assert ctl.plan(0, np.tile([0.02, -0.50, 0.05], 4)).kp is None
     with pytest.raises(ValueError, match="blend_ticks=300"):
         _controller(blend_ticks=300)
+
+
+def test_swing_phase_gains_act_on_the_legs_in_swing_and_the_others_in_stance():
+    action = np.tile([0.0, -0.52, 0.06], 4)
+    ctl = _controller(kp=(2000.0, 600.0), kv=(68.0, 76.0))
+    ctl.set_gains((2000.0, 600.0), (68.0, 76.0), kp_swing=(1500.0, 700.0), kv_swing=(45.0, 80.0))
+    targets = ctl.plan(0, action)
+    t = np.arange(250) * 0.002
+    swing = ctl.planner.toe_targets(t, *action.reshape(4, 3).T)[4]  # (ticks, 4)
+    assert swing.any() and (~swing).any()
+    for leg in range(4):
+        hip, knee = 2 * leg, 2 * leg + 1
+        np.testing.assert_array_equal(targets.kv[:, hip], np.where(swing[:, leg], 45.0, 68.0))
+        np.testing.assert_array_equal(targets.kp[:, knee], np.where(swing[:, leg], 700.0, 600.0))
+    # Equal sets in both phases: the torques of the one-set controller, bit for bit.
+    same = _controller(kp=(2000.0, 600.0), kv=(68.0, 76.0))
+    same.set_gains((2000.0, 600.0), (68.0, 76.0), kp_swing=(2000.0, 600.0), kv_swing=(68.0, 76.0))
+    one_set = _controller(kp=(2000.0, 600.0), kv=(68.0, 76.0))
+    a, b = same.plan(0, action), one_set.plan(0, action)
+    q, qdot = a.q_des[100] - 0.01, a.qdot_des[100] + 0.3
+    np.testing.assert_array_equal(same.torque(a, 100, q, qdot), one_set.torque(b, 100, q, qdot))
+    with pytest.raises(ValueError, match="both kp_swing and kv_swing"):
+        ctl.set_gains((2000.0, 600.0), (68.0, 76.0), kp_swing=(1500.0, 700.0))
+    with pytest.raises(ValueError, match="PV gains"):
+        ctl.set_gains((2000.0, 600.0), (68.0, 76.0), kp_swing=(1500.0, 700.0), kv_swing=(-1.0, 80.0))
+
+
+def test_a_blend_moves_swing_phase_gains_from_the_last_steps_schedule_to_the_new_one():
+    action = np.tile([0.0, -0.52, 0.06], 4)
+    ctl = _controller(kp=(2000.0, 600.0), kv=(68.0, 76.0), blend_ticks=50)
+    ctl.plan(0, action)  # one set in both phases
+    ctl.set_gains((2000.0, 600.0), (68.0, 76.0), kp_swing=(2000.0, 600.0), kv_swing=(45.0, 76.0))
+    targets = ctl.plan(250, action)
+    swing = ctl.planner.toe_targets((250 + np.arange(250)) * 0.002, *action.reshape(4, 3).T)[4]
+    assert targets.kv[0, 0] == 68.0  # the blend starts at the last step's gains
+    late = np.arange(250) >= 50  # after the blend: the new schedule
+    np.testing.assert_array_equal(targets.kv[late, 0], np.where(swing[late, 0], 45.0, 68.0))
+    assert np.all(targets.kv[:, 0] >= 45.0) and np.all(targets.kv[:, 0] <= 68.0)

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 from dm_control.viewer import runtime
 
-from laelaps_dmc.control.controller import GAIN_UPPER
+from laelaps_dmc.control.controller import GAIN_NAMES, GAIN_UPPER, SWING_GAIN_NAMES
 from laelaps_dmc.control import energy
 from laelaps_dmc import suite
 from laelaps_dmc.env.observations import IMU_KEYS, flatten_observation
@@ -337,6 +337,24 @@ def test_the_action_rate_cost_is_the_squared_change_of_the_agents_action_as_shar
     env.reset()
     env.step(moved)  # a new episode's first step: no previous action to change from
     assert env.task.metrics["reward_action_rate"] == 0.0
+
+
+def test_phase_gains_put_a_swing_set_of_gains_into_the_action_and_equal_sets_change_nothing():
+    env = _env("trot_energy_gains", task_kwargs={"phase_gains": True, "leg_groups": "same"})
+    lower, upper, names = env.task.action_layout
+    assert lower.shape == (3 + 8,) and names[3:] == GAIN_NAMES + SWING_GAIN_NAMES
+    np.testing.assert_array_equal(upper[7:], upper[3:7])
+    nominal = env.task.nominal_action
+    np.testing.assert_array_equal(nominal[7:], nominal[3:7])  # the configured gains in both phases
+    plain = _env("trot_energy_gains", task_kwargs={"leg_groups": "same"})
+    for _ in range(3):
+        ts, ts_plain = env.step(nominal), plain.step(plain.task.nominal_action)
+    assert ts.reward == ts_plain.reward
+    np.testing.assert_array_equal(env.physics.data.qpos, plain.physics.data.qpos)
+    with pytest.raises(ValueError, match="phase_gains=True .*TrotEnergy|phase_gains=True .*action has no gains"):
+        _env("trot_energy", task_kwargs={"phase_gains": True})
+    with pytest.raises(ValueError, match="phase_gains='yes' must be true or false"):
+        _env("trot_energy_gains", task_kwargs={"phase_gains": "yes"})
 
 
 def test_a_fall_cost_is_paid_on_the_falling_step_only():

@@ -47,6 +47,9 @@ GAIN_NAMES = ("hip/kp", "hip/kv", "knee/kp", "knee/kv")
 #: oscillate (max error > 100 mm); knee Kp 300 tracks at 20-36 mm RMS.
 GAIN_LOWER = np.array([600.0, 20.0, 600.0, 60.0])
 GAIN_UPPER = np.array([5000.0, 120.0, 5000.0, 180.0])
+#: With `phase_gains` (task argument) a second set for a leg in its swing phase follows `GAIN_NAMES` (those then act
+#: in stance), within the same box.
+SWING_GAIN_NAMES = ("hip/kp_swing", "hip/kv_swing", "knee/kp_swing", "knee/kv_swing")
 GAIN_ACTION_NAMES = ACTION_NAMES + GAIN_NAMES
 GAIN_ACTION_LOWER = np.concatenate([ACTION_LOWER, GAIN_LOWER])
 GAIN_ACTION_UPPER = np.concatenate([ACTION_UPPER, GAIN_UPPER])
@@ -130,6 +133,14 @@ def pv_torque(q_des, qdot_des, q, qdot, kp, kv, torque_limit, out: Optional[np.n
     return tau
 
 
+def _checked_gains(kp, kv):
+    """(kp, kv) per actuator (8,), refused unless finite with kp > 0 and kv >= 0."""
+    kp, kv = per_actuator(kp), per_actuator(kv)
+    if not (np.all(np.isfinite(kp)) and np.all(kp > 0) and np.all(np.isfinite(kv)) and np.all(kv >= 0)):
+        raise ValueError(f"PV gains kp={kp[:2].tolist()} must be > 0 and kv={kv[:2].tolist()} >= 0 (hip, knee)")
+    return kp, kv
+
+
 @dataclasses.dataclass
 class StepTargets:
     """Joint targets of one agent step, one row per 500 Hz tick.
@@ -138,8 +149,8 @@ class StepTargets:
       q_des: (n_ticks, 8) joint angle targets [rad].
       qdot_des: (n_ticks, 8) joint velocity targets [rad/s].
       ik_clipped: toe targets projected onto the workspace in this step (count over ticks and legs).
-      kp, kv: (n_ticks, 8) per-tick PV gains while a new action's gains take over from the last one's, or None
-        when the controller's gains hold for the whole step.
+      kp, kv: (n_ticks, 8) per-tick PV gains while a new action's gains take over from the last one's or with
+        swing-phase gains (`TrotController.set_gains`), or None when the controller's gains hold for the whole step.
     """
 
     q_des: np.ndarray
@@ -187,15 +198,25 @@ class TrotController:
 
     def reset(self) -> None:
         """Forgets the last step: the next `plan` acts its action at once (an episode's start)."""
-        self._last = None  # (action (12,), kp (8,), kv (8,)) of the last planned step
+        self._last = None  # (action (12,), kp (8,), kv (8,), kp_swing, kv_swing) of the last planned step
 
-    def set_gains(self, kp, kv) -> None:
+    def set_gains(self, kp, kv, kp_swing=None, kv_swing=None) -> None:
         """Sets the PV stiffness [N m/rad] and damping [N m s/rad] from now on: (hip, knee) pairs, scalars or one
-        value per actuator (8,)."""
-        kp, kv = per_actuator(kp), per_actuator(kv)
-        if not (np.all(np.isfinite(kp)) and np.all(kp > 0) and np.all(np.isfinite(kv)) and np.all(kv >= 0)):
-            raise ValueError(f"PV gains kp={kp[:2].tolist()} must be > 0 and kv={kv[:2].tolist()} >= 0 (hip, knee)")
+        value per actuator (8,). With `kp_swing`, `kv_swing` a leg in its swing phase (eq. 4) uses those and a leg in
+        stance (eq. 5) `kp`, `kv` (gain scheduling by phase); without them one set holds in both phases."""
+        kp, kv = _checked_gains(kp, kv)
+        if (kp_swing is None) != (kv_swing is None):
+            raise ValueError("swing-phase gains need both kp_swing and kv_swing (or neither)")
+        swing = None if kp_swing is None else _checked_gains(kp_swing, kv_swing)
         self.kp, self.kv = kp, kv
+        self.kp_swing, self.kv_swing = swing if swing is not None else (None, None)
+
+    def _tick_gains(self, swing, kp, kv, kp_swing, kv_swing):
+        """(kp, kv) per tick and actuator, (n_ticks, 8), for the legs' phases `swing` (n_ticks, 4)."""
+        if kp_swing is None:
+            return np.broadcast_to(kp, swing.shape[:1] + (8,)), np.broadcast_to(kv, swing.shape[:1] + (8,))
+        in_swing = np.repeat(swing, 2, axis=1)  # actuator order: hip, knee of RF, RH, LF, LH
+        return np.where(in_swing, kp_swing, kp), np.where(in_swing, kv_swing, kv)
 
     @property
     def gains(self):
@@ -219,11 +240,15 @@ class TrotController:
         action = np.asarray(action, float)
         x0, y0, a = action.reshape(4, 3).T
         t = (tick_count + np.arange(self.ticks_per_step)) * self.pv_timestep
-        tx, ty, txd, tyd, _ = self.planner.toe_targets(t, x0, y0, a)
-        last, self._last = self._last, (action.copy(), self.kp.copy(), self.kv.copy())
+        tx, ty, txd, tyd, swing = self.planner.toe_targets(t, x0, y0, a)
+        gains = (self.kp, self.kv, self.kp_swing, self.kv_swing)
+        last, self._last = self._last, (action.copy(),) + tuple(None if g is None else g.copy() for g in gains)
         blend = self.blend_ticks > 0 and last is not None and not (
-            np.array_equal(last[0], action) and np.array_equal(last[1], self.kp) and np.array_equal(last[2], self.kv))
-        kp = kv = None
+            np.array_equal(last[0], action) and all(
+                (g is None and h is None) or (g is not None and h is not None and np.array_equal(g, h))
+                for g, h in zip(last[1:], gains)))
+        # Per-tick gains where they change within the step: swing-phase gains, or a blend (below).
+        kp, kv = self._tick_gains(swing, *gains) if self.kp_swing is not None else (None, None)
         if blend:  # a constant action skips this, so its trajectory is bit-for-bit the unblended one
             s, ds_du = smoothstep(np.arange(self.ticks_per_step) / self.blend_ticks)
             s_dot = (ds_du / (self.blend_ticks * self.pv_timestep))[:, None]
@@ -233,7 +258,9 @@ class TrotController:
             txd = (1 - s) * oxd + s * txd + s_dot * (tx - ox)
             tyd = (1 - s) * oyd + s * tyd + s_dot * (ty - oy)
             tx, ty = (1 - s) * ox + s * tx, (1 - s) * oy + s * ty
-            kp, kv = (1 - s) * last[1] + s * self.kp, (1 - s) * last[2] + s * self.kv
+            last_kp, last_kv = self._tick_gains(swing, *last[1:])
+            new_kp, new_kv = self._tick_gains(swing, *gains)
+            kp, kv = (1 - s) * last_kp + s * new_kp, (1 - s) * last_kv + s * new_kv
         q_hip, q_arm, clipped = kinematics.inverse(tx, ty)
         # A projected target moves radially: drop the radial part of its velocity so it cannot fight the projection.
         if clipped.any():

@@ -129,6 +129,11 @@ class TaskConfig:
     N m s/rad], each above `controller.GAIN_LOWER`'s and at most `controller.GAIN_UPPER`'s (None: the controller's
     box). A physical bound on what the learner may command, e.g. a hip Kv under which the hips never meet their
     torque limit at liftoff (BUILD_NOTES, "Where the hips hit their limit"). Only the gains tasks take it."""
+    phase_gains: bool = False
+    """On a gains task: the action carries two sets of the four PV gains, the first for a leg in stance (eq. 5),
+    the second for a leg in swing (eq. 4), each within the gain box (gain scheduling by the planner's phase; a
+    swing's damping multiplies the velocity step at liftoff, where the hips meet their torque limit: BUILD_NOTES,
+    "Where the hips hit their limit"). False: one set in both phases. Only the gains tasks take it."""
     torque_limit_termination: float = 0.0
     """Probability that an agent step in which a motor sat at its torque limit after the first gait cycle ends the
     episode, terminated (discount 0) but not fallen: constraints as terminations (CaT; Chane-Sane et al., "CaT:
@@ -184,6 +189,8 @@ class TaskConfig:
         leg_groups(self.leg_groups)
         if self.gain_upper is not None:
             object.__setattr__(self, "gain_upper", _gain_upper(self.gain_upper))
+        if not isinstance(self.phase_gains, bool):
+            raise ValueError(f"TaskConfig.phase_gains={self.phase_gains!r} must be true or false")
         if isinstance(self.torque_limit_termination, bool) \
                 or not isinstance(self.torque_limit_termination, (int, float)) \
                 or not 0.0 <= self.torque_limit_termination <= 1.0:

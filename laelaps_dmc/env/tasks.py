@@ -28,6 +28,7 @@ from laelaps_dmc.env import privileged, pushes, rewards, scene
 from laelaps_dmc.env.arenas import Floor, TrottingArena
 from laelaps_dmc.env.config import IMU_NOISE, TaskConfig
 from laelaps_dmc.control.controller import (ACTION_LOWER, ACTION_UPPER, GAIN_LOWER, GAIN_NAMES, GAIN_UPPER,
+                                            SWING_GAIN_NAMES,
                                     NOMINAL_LEG_ACTION, TrotController, expand_groups, group_layout, leg_groups,
                                     per_actuator, reduce_to_groups, validate_action)
 from laelaps_dmc.control.energy import EnergyMeter
@@ -52,6 +53,9 @@ class Trot(composer.Task):
         if self._config.gain_upper is not None and not self.gains_in_action:
             raise ValueError(f"gain_upper={list(self._config.gain_upper)} bounds the gains of a gains task's action "
                              f"(trot_energy_gains, trot_cot_gains); {type(self).__name__}'s action has no gains")
+        if self._config.phase_gains and not self.gains_in_action:
+            raise ValueError(f"phase_gains=True puts swing-phase gains into a gains task's action (trot_energy_gains, "
+                             f"trot_cot_gains); {type(self).__name__}'s action has no gains")
         self._reward_fn = rewards.get(self._config.reward)
         channels = rewards.channels(self._config.reward, self._config.weights)
         self._metric_keys = metrics_lib.task_metric_keys(channels) + tuple(
@@ -284,9 +288,12 @@ class Trot(composer.Task):
         """The factors of this episode's domain randomisation (`randomization.Draw`), or None when it is off."""
         return getattr(self, "_draw", None)
 
-    def _set_gains(self, kp, kv):
-        """Sets the controller's PV gains to (hip, knee) `kp`, `kv` times this episode's randomisation factors."""
-        self._controller.set_gains(per_actuator(kp) * self._gain_factors[0], per_actuator(kv) * self._gain_factors[1])
+    def _set_gains(self, kp, kv, kp_swing=None, kv_swing=None):
+        """Sets the controller's PV gains to (hip, knee) `kp`, `kv` (and the swing phase's `kp_swing`, `kv_swing`,
+        where given) times this episode's randomisation factors."""
+        fp, fv = self._gain_factors
+        swing = (None, None) if kp_swing is None else (per_actuator(kp_swing) * fp, per_actuator(kv_swing) * fv)
+        self._controller.set_gains(per_actuator(kp) * fp, per_actuator(kv) * fv, *swing)
 
     def initialize_episode(self, physics, random_state):
         self._arena.initialize_ground(physics, random_state)  # this episode's terrain, before the robot stands on it
@@ -502,7 +509,9 @@ class GainTrot(Trot):
 
     The gains act from the step's first control tick to its last (or take over along `config.action_blend`,
     with the step's toe targets); each episode starts with `config.kp`, `config.kv`
-    (the metrics after a reset report them). The gains in use are the metrics `GAIN_METRICS`.
+    (the metrics after a reset report them). The gains in use are the metrics `GAIN_METRICS`. With
+    `config.phase_gains` four more follow (`SWING_GAIN_NAMES`): the first four then act on a leg in stance, these on
+    a leg in swing (20 numbers with one triple per leg); `GAIN_METRICS` report the stance set.
     """
 
     extra_metrics = GAIN_METRICS
@@ -518,6 +527,9 @@ class GainTrot(Trot):
         """The gait's layout (`Trot.action_layout`), then the 4 gains within `controller.GAIN_LOWER` and
         `gain_upper`."""
         lower, upper, names = super().action_layout
+        if self._config.phase_gains:
+            return (np.concatenate([lower, GAIN_LOWER, GAIN_LOWER]),
+                    np.concatenate([upper, self.gain_upper, self.gain_upper]), names + GAIN_NAMES + SWING_GAIN_NAMES)
         return np.concatenate([lower, GAIN_LOWER]), np.concatenate([upper, self.gain_upper]), names + GAIN_NAMES
 
     @property
@@ -525,7 +537,7 @@ class GainTrot(Trot):
         """The nominal gait with the task's configured gains (`config.kp`, `config.kv`), clipped to the bounds."""
         (kp_hip, kp_knee), (kv_hip, kv_knee) = self._config.kp, self._config.kv
         gains = np.clip([kp_hip, kv_hip, kp_knee, kv_knee], GAIN_LOWER, self.gain_upper)
-        return np.concatenate([super().full_nominal_action, gains])
+        return np.concatenate([super().full_nominal_action, gains] + ([gains] if self._config.phase_gains else []))
 
     def initialize_episode(self, physics, random_state):
         (kp_hip, kp_knee), (kv_hip, kv_knee) = self._config.kp, self._config.kv
@@ -534,12 +546,17 @@ class GainTrot(Trot):
         self._set_gains(self._config.kp, self._config.kv)  # the last episode's action set other gains
 
     def _apply_action_gains(self) -> None:
-        self._commanded = self._action[12:].copy()
+        self._commanded = self._action[12:16].copy()
         kp_hip, kv_hip, kp_knee, kv_knee = self._commanded
-        self._set_gains((kp_hip, kp_knee), (kv_hip, kv_knee))
+        if self._config.phase_gains:
+            skp_hip, skv_hip, skp_knee, skv_knee = self._action[16:20]
+            self._set_gains((kp_hip, kp_knee), (kv_hip, kv_knee), (skp_hip, skp_knee), (skv_hip, skv_knee))
+        else:
+            self._set_gains((kp_hip, kp_knee), (kv_hip, kv_knee))
 
     def _extra_metric_values(self, physics, step):
-        """The commanded gains (domain randomisation, when on, scales them per actuator)."""
+        """The commanded gains (the stance set with `phase_gains`; domain randomisation, when on, scales them per
+        actuator)."""
         return {m.name: float(g) for m, g in zip(GAIN_METRICS, self._commanded)}
 
 
