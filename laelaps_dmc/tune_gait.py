@@ -12,7 +12,9 @@ search space is `--space`:
 
 On `trot_energy_gains` (whose action ends in the PV gains Kp, Kv of the hips and of the knees) the search adds those
 four numbers, within `controller.GAIN_LOWER` / `GAIN_UPPER`, started at `--start_gains` (default: the task's
-configured gains): `--space same` searches 7 numbers, the constant baseline a gains-learning agent must beat.
+configured gains): `--space same` searches 7 numbers, the constant baseline a gains-learning agent must beat. With
+the task argument `phase_gains` (`--task_kwargs '{"phase_gains": true}'`) the action carries a stance set and a swing
+set of the four gains, and the search 8 (`--start_gains` four numbers for both sets, or eight: stance, then swing).
 
 Each candidate runs `--episodes` episodes with the seeds `--episode_seed`, `--episode_seed` + 1, ... (the seed sets
 the small initial yaw). The cost of a candidate is the mean over its episodes of
@@ -96,30 +98,31 @@ def define_flags(fv: flags.FlagValues = flags.FLAGS) -> None:
 # ------------------------------------------------------------------------------------------ search parametrisation
 
 
-def expand(params: np.ndarray, space: str, gains: bool = False) -> np.ndarray:
+def expand(params: np.ndarray, space: str, gains: int = 0) -> np.ndarray:
     """The action from a search vector of `space`: 12 numbers (x0, y0, a per leg in RF, RH, LF, LH order) [m],
-    then with `gains` the search vector's last four (Kp, Kv of the hips, Kp, Kv of the knees)."""
+    then with `gains` (the number of gain sets: 1, or 2 with `phase_gains`) the search vector's last four per set
+    (Kp, Kv of the hips, Kp, Kv of the knees)."""
     groups = SPACES[space]
     params = np.asarray(params, float)
     action = expand_groups(params[:3 * len(groups)], groups)
     return np.concatenate([action, params[3 * len(groups):]]) if gains else action
 
 
-def _bounds(space: str, gains: bool, gain_upper=None):
-    n = len(SPACES[space])
+def _bounds(space: str, gains: int, gain_upper=None):
+    n, sets = len(SPACES[space]), int(gains)
     lo, hi = np.tile(ACTION_LOWER_PER_LEG, n), np.tile(ACTION_UPPER_PER_LEG, n)
     upper = GAIN_UPPER if gain_upper is None else np.asarray(gain_upper, float)
-    return (np.concatenate([lo, GAIN_LOWER]), np.concatenate([hi, upper])) if gains else (lo, hi)
+    return np.concatenate([lo, np.tile(GAIN_LOWER, sets)]), np.concatenate([hi, np.tile(upper, sets)])
 
 
-def to_unit(params: np.ndarray, space: str, gains: bool = False, gain_upper=None) -> np.ndarray:
+def to_unit(params: np.ndarray, space: str, gains: int = 0, gain_upper=None) -> np.ndarray:
     """Physical [m; gains in N m/rad, N m s/rad] -> the [0, 1] coordinates CMA-ES works in (per action bound; the
-    gains' upper edges `gain_upper`, the task argument, where the task has it)."""
+    gains' upper edges `gain_upper`, the task argument, where the task has it; `gains` gain sets, 0-2)."""
     lo, hi = _bounds(space, gains, gain_upper)
     return (np.asarray(params, float) - lo) / (hi - lo)
 
 
-def from_unit(z: np.ndarray, space: str, gains: bool = False, gain_upper=None) -> np.ndarray:
+def from_unit(z: np.ndarray, space: str, gains: int = 0, gain_upper=None) -> np.ndarray:
     """[0, 1] coordinates -> physical parameters, clipped to the action bounds."""
     lo, hi = _bounds(space, gains, gain_upper)
     return lo + np.clip(np.asarray(z, float), 0.0, 1.0) * (hi - lo)
@@ -296,7 +299,7 @@ def search(config: Dict, log: EvaluationLog, output: str, num_workers: int = 1, 
     import cma
     from tqdm.auto import tqdm
 
-    space, gains = config["space"], "start_gains" in config
+    space, gains = config["space"], len(config.get("start_gains", [])) // 4  # gain sets: 0, 1, or 2 (phase_gains)
     upper = (config.get("task_kwargs") or {}).get("gain_upper")  # the task's narrower gain box: the search's too
     start = np.clip(to_unit(np.concatenate([np.tile(config["start"], len(SPACES[space])),
                                             config.get("start_gains", [])]), space, gains, upper), 0.0, 1.0)
@@ -343,8 +346,10 @@ def format_table(records: List[Dict], space: str) -> str:
         a = np.asarray(r["action"][:12]).reshape(4, 3)
         cot = "  n/a" if r["cost_of_transport"] is None else f"{r['cost_of_transport']:.3f}"
         vals = "  ".join("({:+.4f}, {:+.4f}, {:.4f})".format(*a[g[0]]) for g in SPACES[space])
-        if len(r["action"]) == 16:
-            vals += "  gains (Kp, Kv hip; Kp, Kv knee) ({:.0f}, {:.1f}; {:.0f}, {:.1f})".format(*r["action"][12:])
+        if len(r["action"]) in (16, 20):
+            vals += "  gains (Kp, Kv hip; Kp, Kv knee) ({:.0f}, {:.1f}; {:.0f}, {:.1f})".format(*r["action"][12:16])
+        if len(r["action"]) == 20:
+            vals += " swing ({:.0f}, {:.1f}; {:.0f}, {:.1f})".format(*r["action"][16:])
         rows.append(f"{i:>4}  {r['cost']:.3f}  {cot}  {r['success']:>6.0%}   {r['speed']:.3f}       {vals}")
     return "\n".join(rows)
 
@@ -379,8 +384,13 @@ def check_flags(f) -> None:
             gains = np.array([float(v) for v in f.start_gains])
         except ValueError:
             gains = np.array([np.nan])
-        cli.check(gains.shape == (4,) and bool(np.all((gains >= GAIN_LOWER) & (gains <= GAIN_UPPER))), "start_gains",
-                  ",".join(f.start_gains), f"four numbers within {GAIN_LOWER.tolist()} .. {GAIN_UPPER.tolist()}")
+        phase = bool(cli.json_dict("task_kwargs", f.task_kwargs).get("phase_gains"))
+        allowed = ((4,), (8,)) if phase else ((4,),)
+        sets = gains.reshape(-1, 4) if gains.size in (4, 8) else gains
+        cli.check(gains.shape in allowed and bool(np.all((sets >= GAIN_LOWER) & (sets <= GAIN_UPPER))),
+                  "start_gains", ",".join(f.start_gains),
+                  f"four numbers within {GAIN_LOWER.tolist()} .. {GAIN_UPPER.tolist()}" +
+                  (" (both phases), or eight: the stance set, then the swing set" if phase else ""))
 
 
 def _has_gains(task: str) -> bool:
@@ -389,11 +399,14 @@ def _has_gains(task: str) -> bool:
 
 
 def _start_gains(f, task_kwargs: Dict) -> List[float]:
+    """The search's start gains: 4 numbers, or 8 (stance, then swing) with `phase_gains`."""
     if f.start_gains:
-        return [float(v) for v in f.start_gains]
-    config = suite.build_task(f.task, **task_kwargs).config
-    (kp_hip, kp_knee), (kv_hip, kv_knee) = config.kp, config.kv
-    return [float(kp_hip), float(kv_hip), float(kp_knee), float(kv_knee)]
+        gains = [float(v) for v in f.start_gains]
+    else:
+        config = suite.build_task(f.task, **task_kwargs).config
+        (kp_hip, kp_knee), (kv_hip, kv_knee) = config.kp, config.kv
+        gains = [float(kp_hip), float(kv_hip), float(kp_knee), float(kv_knee)]
+    return gains * 2 if task_kwargs.get("phase_gains") and len(gains) == 4 else gains
 
 
 def _goal_distance(task: str, task_kwargs: Dict) -> float:
@@ -425,7 +438,8 @@ def run(f) -> int:
     gait = search(config, log, f.output, f.num_workers, f.progress, f.runners_up)
     top = ranked(log.records.values(), f.runners_up + 1)
     print(format_table(top, f.space))
-    what = "12 gait numbers, RF RH LF LH" + (", then the 4 gains" if len(gait["action"]) == 16 else "")
+    what = "12 gait numbers, RF RH LF LH" + {16: ", then the 4 gains", 20: ", then the 4 stance and 4 swing gains"}.get(
+        len(gait["action"]), "")
     print(f"best action ({what}): {json.dumps([round(v, 5) for v in gait['action']])}")
     print(f"{len(log.records)} candidates, {len(log.records) * len(config['seeds'])} episodes; "
           f"{time.time() - t0:.0f} s in this run; wrote {f.output}")

@@ -164,3 +164,25 @@ def test_a_gains_search_tunes_seven_numbers_within_the_gain_box_and_resumes(tmp_
     # The 12-number tasks have no gains to start from.
     with pytest.raises(cli.FlagError, match="start_gains"):
         tune_gait.run(_flags("--start_gains", "2000,40,2000,60", "--output", str(tmp_path / "g.json")))
+
+
+def test_a_phase_gains_search_tunes_a_stance_and_a_swing_set_of_gains(tmp_path):
+    from laelaps_dmc.control.controller import GAIN_LOWER, GAIN_UPPER
+    out = str(tmp_path / "phase.json")
+    kwargs = '{"time_limit": 1.0, "phase_gains": true}'
+    args = ["--task", "trot_energy_gains", "--task_kwargs", kwargs, "--episodes", "1", "--popsize", "3",
+            "--generations", "1", "--start_gains", "2144,67.9,603,75.9", "--output", out]
+    assert tune_gait.run(_flags(*args)) == 0
+    gait = json.load(open(out))
+    action = np.asarray(gait["action"])
+    assert action.shape == (20,)
+    assert np.all((action[12:].reshape(2, 4) >= GAIN_LOWER) & (action[12:].reshape(2, 4) <= GAIN_UPPER))
+    assert gait["search"]["start_gains"] == [2144.0, 67.9, 603.0, 75.9] * 2  # four numbers start both phases
+    assert not np.array_equal(action[12:16], action[16:])  # the two sets are searched apart
+    # Eight numbers (stance, then swing) only where the action has both sets.
+    assert tune_gait.run(_flags(*args[:-4], "--start_gains", "2144,67.9,603,75.9,2144,45,603,75.9",
+                                "--output", str(tmp_path / "eight.json"))) == 0
+    assert json.load(open(tmp_path / "eight.json"))["search"]["start_gains"][4:] == [2144.0, 45.0, 603.0, 75.9]
+    with pytest.raises(cli.FlagError, match="start_gains.*four numbers"):
+        tune_gait.run(_flags("--task", "trot_energy_gains", "--start_gains", "2144,67.9,603,75.9,2144,45,603,75.9",
+                             "--output", str(tmp_path / "g.json")))

@@ -133,10 +133,11 @@ def load_constant_action(path, lower=None, upper=None) -> np.ndarray:
     except (TypeError, ValueError):
         raise ValueError(f"constant-action file {path}: \"action\" must be 12 numbers, "
                          f"got {data['action']!r}") from None
-    expected = (12,) if lower is None else np.shape(lower)  # 16 on trot_energy_gains: the gait, then the gains
+    # 16 on trot_energy_gains (the gait, then the gains), 20 with phase_gains (then the swing phase's gains)
+    expected = (12,) if lower is None else np.shape(lower)
     if action.shape != expected:
         raise ValueError(f"constant-action file {path}: \"action\" has shape {action.shape}; expected {expected}: "
-                         "(x0, y0, a) for RF, RH, LF, LH" + (", then the PV gains" if expected == (16,) else ""))
+                         "(x0, y0, a) for RF, RH, LF, LH" + (", then the PV gains" if expected[0] > 12 else ""))
     if not np.all(np.isfinite(action)):
         raise ValueError(f"constant-action file {path}: \"action\" has non-finite entries at indices "
                          f"{np.flatnonzero(~np.isfinite(action)).tolist()}")
