@@ -23,7 +23,9 @@
 # hit their limit") and adds _kvhip45 to the name. KEEP_NO_LIMIT=1 keeps only an evaluation in which no motor sat at its
 # torque limit after the first gait cycle (--keep_best_no_torque_limit) and adds _keepnolimit to the name. CAT=0.5
 # ends a training episode at a step with a motor at its torque limit with probability 0.5 (--torque_limit_termination:
-# constraints as terminations, the evaluations untouched) and adds _cat0.5 to the name. DRY_RUN=1 prints the sweep directory, task arguments and run arguments and stops.
+# constraints as terminations, the evaluations untouched) and adds _cat0.5 to the name. PHASE=1 puts a stance and a
+# swing set of the four gains into the action (task argument phase_gains; PRIOR must then hold 20 numbers, e.g. a
+# tune_gait search with phase_gains) and adds _phase to the name. DRY_RUN=1 prints the sweep directory, task arguments and run arguments and stops.
 # Resumable: run it again with the same DIR and settings. It outlives a machine through its snapshot
 # (`bash benchmarks/campaign_snapshot.sh DIR`, committed as trials finish, in benchmarks/results/campaign/<sweep>): on
 # a new machine, with no sweep in DIR yet, the snapshot's settings and evaluated trials are copied in first.
@@ -65,6 +67,10 @@ KV_HIP_MAX=${KV_HIP_MAX:-0}
 if [ "$KV_HIP_MAX" != "0" ]; then
   KW+=("\"gain_upper\": [5000, $KV_HIP_MAX, 5000, 180]")
   PRIOR_TAG="${PRIOR_TAG}_kvhip$KV_HIP_MAX"
+fi
+if [ "${PHASE:-0}" = "1" ]; then
+  KW+=("\"phase_gains\": true")
+  PRIOR_TAG="${PRIOR_TAG}_phase"
 fi
 TASK_KWARGS="{$(IFS=,; echo "${KW[*]}")}"
 D="$DIR/${TASK}${PRIOR_TAG}_held"
