@@ -65,28 +65,24 @@ def test_a_fall_cost_is_paid_once_on_the_failing_step_by_every_variant():
         assert set(rewards.channels(name, priced)) == set(rewards.channels(name)) | {"fall"}, name
 
 
-def test_a_torque_limit_cost_prices_the_torque_beyond_the_soft_limit_in_every_variant():
-    priced = RewardWeights(w_torque_limit=10.0)
-    near_the_limit = dataclasses.replace(STEP, torque_excess_integral=0.05)  # N m s beyond 0.9 of the limits
-    for name in rewards.REWARDS:
-        fn = rewards.get(name)
-        reward, ch = fn(near_the_limit, priced)
-        assert ch["torque_limit"] == pytest.approx(-0.5), name
-        assert reward == pytest.approx(fn(near_the_limit, W)[0] - 0.5), name
-        assert "torque_limit" not in fn(near_the_limit, W)[1], name  # no weight: the paper's reward
-        assert fn(STEP, priced)[1]["torque_limit"] == 0.0, name  # nothing beyond the soft limit: no cost
+# (weight, the step record's field it prices, its value, the channel): each cost's weight times its record's measure.
+PER_STEP_COSTS = [
+    ("w_torque_limit", 10.0, "torque_excess_integral", 0.05, "torque_limit"),  # N m s beyond 0.9 of the limits
+    ("w_action_rate", 2.0, "action_change_sq", 0.25, "action_rate"),  # e.g. one component moved half its box
+]
 
 
-def test_an_action_rate_cost_prices_the_squared_action_change_in_every_variant():
-    priced = RewardWeights(w_action_rate=2.0)
-    changed = dataclasses.replace(STEP, action_change_sq=0.25)  # e.g. one component moved half its box's width
+@pytest.mark.parametrize("weight,w,field,value,channel", PER_STEP_COSTS)
+def test_a_per_step_cost_prices_its_measure_in_every_variant(weight, w, field, value, channel):
+    priced = RewardWeights(**{weight: w})
+    measured = dataclasses.replace(STEP, **{field: value})
     for name in rewards.REWARDS:
         fn = rewards.get(name)
-        reward, ch = fn(changed, priced)
-        assert ch["action_rate"] == pytest.approx(-0.5), name
-        assert reward == pytest.approx(fn(changed, W)[0] - 0.5), name
-        assert "action_rate" not in fn(changed, W)[1], name  # no weight: the paper's reward
-        assert fn(STEP, priced)[1]["action_rate"] == 0.0, name  # the same action again: no cost
+        reward, ch = fn(measured, priced)
+        assert ch[channel] == pytest.approx(-w * value), name
+        assert reward == pytest.approx(fn(measured, W)[0] - w * value), name
+        assert channel not in fn(measured, W)[1], name  # no weight: the paper's reward
+        assert fn(STEP, priced)[1][channel] == 0.0, name  # nothing measured (no excess, no change): no cost
 
 
 def test_registry_names_and_channels():
