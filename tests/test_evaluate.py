@@ -3,6 +3,7 @@ labels, parallel episodes, and flags refused before any episode runs."""
 
 import json
 import math
+import os
 
 import numpy as np
 import pytest
@@ -12,6 +13,8 @@ from laelaps_dmc import cli, evaluate, statistics
 from laelaps_dmc.env import metrics
 from laelaps_dmc.learning import policy as policy_lib
 from laelaps_dmc.control.controller import NOMINAL_LEG_ACTION
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 #: 2 agent steps per episode.
 SHORT = {"time_limit": 1.0}
@@ -60,6 +63,19 @@ def test_constant_policy_file_runs_exactly_like_the_same_action(tmp_path):
     other = _constant_file(tmp_path, np.tile([0.0, -0.50, 0.03], 4), "other.json")
     ep = evaluate.evaluate("trot_energy", f"constant:{other}", episodes=1, task_kwargs=SHORT)["episodes"][0]
     assert ep["trace"]["actions"] == [[0.0, -0.50, 0.03] * 4] * 2
+
+
+def test_a_one_set_gains_constant_runs_on_a_phase_gains_task_as_on_the_one_set_task():
+    """A 16-number gait-plus-gains file is the 20-number action with the same gains in stance and in swing."""
+    gains_file = "constant:" + os.path.join(ROOT, "agents", "tuned_gait_gains", "gait.json")
+    kwargs = {"time_limit": 2.0, "action_blend": 0.1}
+    one_set = evaluate.evaluate("trot_cot_gains", gains_file, episodes=1, task_kwargs=kwargs)["episodes"][0]
+    phase = evaluate.evaluate("trot_cot_gains", gains_file, episodes=1,
+                              task_kwargs={**kwargs, "phase_gains": True})["episodes"][0]
+    assert phase["cost_of_transport"] == one_set["cost_of_transport"]
+    assert phase["trace"]["trunk_xy"] == one_set["trace"]["trunk_xy"]
+    assert len(phase["trace"]["actions"][0]) == 20 and phase["trace"]["actions"][0][16:] == \
+        phase["trace"]["actions"][0][12:16]
 
 
 @pytest.mark.parametrize("content, match", [

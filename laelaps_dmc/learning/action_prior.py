@@ -110,7 +110,8 @@ def load_constant_action(path, lower=None, upper=None) -> np.ndarray:
     """The "action" of a JSON file as a float64 (12,) array [m], checked for shape, finiteness and the bounds.
 
     Args:
-      path: a JSON file holding an object with "action": 12 numbers (x0, y0, a per leg, RF, RH, LF, LH).
+      path: a JSON file holding an object with "action": 12 numbers (x0, y0, a per leg, RF, RH, LF, LH), then on a
+        gains task its gains (4; on a task with `phase_gains` 8, stance then swing, or 4 that act in both phases).
       lower, upper: the task's action bounds (`env.action_spec()`); None skips the bounds check.
 
     Raises:
@@ -135,6 +136,8 @@ def load_constant_action(path, lower=None, upper=None) -> np.ndarray:
                          f"got {data['action']!r}") from None
     # 16 on trot_energy_gains (the gait, then the gains), 20 with phase_gains (then the swing phase's gains)
     expected = (12,) if lower is None else np.shape(lower)
+    if expected == (20,) and action.shape == (16,):  # one set of gains: the same set in stance and in swing
+        action = np.concatenate([action, action[12:]])
     if action.shape != expected:
         raise ValueError(f"constant-action file {path}: \"action\" has shape {action.shape}; expected {expected}: "
                          "(x0, y0, a) for RF, RH, LF, LH" + (", then the PV gains" if expected[0] > 12 else ""))
