@@ -133,6 +133,20 @@ def pv_torque(q_des, qdot_des, q, qdot, kp, kv, torque_limit, out: Optional[np.n
     return tau
 
 
+def _tick_gains(swing, kp, kv, kp_swing, kv_swing):
+    """(kp, kv) per tick and actuator, (n_ticks, 8), for the legs' phases `swing` (n_ticks, 4): the swing set on a
+    leg in swing where there is one (read-only views of the one set otherwise)."""
+    if kp_swing is None:
+        return np.broadcast_to(kp, swing.shape[:1] + (8,)), np.broadcast_to(kv, swing.shape[:1] + (8,))
+    in_swing = np.repeat(swing, 2, axis=1)  # actuator order: hip, knee of RF, RH, LF, LH
+    return np.where(in_swing, kp_swing, kp), np.where(in_swing, kv_swing, kv)
+
+
+def _same_gains(a, b) -> bool:
+    """Whether two optional gain arrays are equal (both None counts as equal)."""
+    return (a is None and b is None) or (a is not None and b is not None and np.array_equal(a, b))
+
+
 def _checked_gains(kp, kv):
     """(kp, kv) per actuator (8,), refused unless finite with kp > 0 and kv >= 0."""
     kp, kv = per_actuator(kp), per_actuator(kv)
@@ -211,12 +225,6 @@ class TrotController:
         self.kp, self.kv = kp, kv
         self.kp_swing, self.kv_swing = swing if swing is not None else (None, None)
 
-    def _tick_gains(self, swing, kp, kv, kp_swing, kv_swing):
-        """(kp, kv) per tick and actuator, (n_ticks, 8), for the legs' phases `swing` (n_ticks, 4)."""
-        if kp_swing is None:
-            return np.broadcast_to(kp, swing.shape[:1] + (8,)), np.broadcast_to(kv, swing.shape[:1] + (8,))
-        in_swing = np.repeat(swing, 2, axis=1)  # actuator order: hip, knee of RF, RH, LF, LH
-        return np.where(in_swing, kp_swing, kp), np.where(in_swing, kv_swing, kv)
 
     @property
     def gains(self):
@@ -244,11 +252,10 @@ class TrotController:
         gains = (self.kp, self.kv, self.kp_swing, self.kv_swing)
         last, self._last = self._last, (action.copy(),) + tuple(None if g is None else g.copy() for g in gains)
         blend = self.blend_ticks > 0 and last is not None and not (
-            np.array_equal(last[0], action) and all(
-                (g is None and h is None) or (g is not None and h is not None and np.array_equal(g, h))
-                for g, h in zip(last[1:], gains)))
+            np.array_equal(last[0], action) and all(_same_gains(g, h) for g, h in zip(last[1:], gains)))
         # Per-tick gains where they change within the step: swing-phase gains, or a blend (below).
-        kp, kv = self._tick_gains(swing, *gains) if self.kp_swing is not None else (None, None)
+        new_kp, new_kv = _tick_gains(swing, *gains)
+        kp, kv = (new_kp, new_kv) if self.kp_swing is not None else (None, None)
         if blend:  # a constant action skips this, so its trajectory is bit-for-bit the unblended one
             s, ds_du = smoothstep(np.arange(self.ticks_per_step) / self.blend_ticks)
             s_dot = (ds_du / (self.blend_ticks * self.pv_timestep))[:, None]
@@ -258,8 +265,7 @@ class TrotController:
             txd = (1 - s) * oxd + s * txd + s_dot * (tx - ox)
             tyd = (1 - s) * oyd + s * tyd + s_dot * (ty - oy)
             tx, ty = (1 - s) * ox + s * tx, (1 - s) * oy + s * ty
-            last_kp, last_kv = self._tick_gains(swing, *last[1:])
-            new_kp, new_kv = self._tick_gains(swing, *gains)
+            last_kp, last_kv = _tick_gains(swing, *last[1:])
             kp, kv = (1 - s) * last_kp + s * new_kp, (1 - s) * last_kv + s * new_kv
         q_hip, q_arm, clipped = kinematics.inverse(tx, ty)
         # A projected target moves radially: drop the radial part of its velocity so it cannot fight the projection.

@@ -70,7 +70,8 @@ JAX_REWARDS = {
     "energy_cot": lambda r, w: _total({**_progress_terms(r, w), "energy": -w["w_cot"] * r.e_tot / r.weight}, r, w),
 }
 #: Every channel of every variant (a variant leaves the others at 0).
-_EVERY_PENALTY = rewards.RewardWeights(w_fall=1.0, w_torque_limit=1.0, w_action_rate=1.0)  # weights that name every optional channel
+# Weights that name every optional channel.
+_EVERY_PENALTY = rewards.RewardWeights(w_fall=1.0, w_torque_limit=1.0, w_action_rate=1.0)
 ALL_CHANNELS = tuple(dict.fromkeys(c for name in JAX_REWARD_NAMES for c in rewards.channels(name, _EVERY_PENALTY)))
 
 
