@@ -341,3 +341,45 @@ def test_prior_weight_pulls_the_deterministic_action_toward_the_prior(algo):
     assert held < 0.25 * start and held < 0.25 * free  # without the term the actor moves off the prior
     with pytest.raises(ValueError, match="prior_weight"):
         LearnerConfig(prior_weight=-1.0)
+
+
+def test_a_residual_box_bounds_the_learner_around_its_prior_and_the_policy_file_keeps_it(tmp_path):
+    spec = suite.load("laelaps", "trot_energy").action_spec()
+    low, high = spec.minimum, spec.maximum
+    prior = action_prior.resolve("tuned", low, high)
+    lower, upper = action_prior.residual_box(prior, low, high, 0.1)
+    # prior +- 10 % of each range, cut at the task's bounds (the tuned gait's x0 and a sit next to theirs)
+    np.testing.assert_allclose(lower, np.maximum(low, prior - 0.1 * (high - low)))
+    np.testing.assert_allclose(upper, np.minimum(high, prior + 0.1 * (high - low)))
+    assert np.all(lower >= low) and np.all(upper <= high) and np.all(lower < prior) and np.all(prior < upper)
+    assert np.any(upper - lower < 0.2 * (high - low) - 1e-12)  # cut on at least one side somewhere
+    np.testing.assert_array_equal(action_prior.residual_box(prior, low, high, 1.0), (low, high))
+    with pytest.raises(ValueError, match="fraction 0"):
+        action_prior.residual_box(prior, low, high, 0)
+    # The agent's -1, 0, +1 land on the box's lower edge, the prior and its upper edge, in the env the task sees.
+    env = torchrl_env.make_env("trot_energy", 0, action_prior=prior.tolist(), action_bounds=(lower, upper))
+    got_low, got_high = torchrl_env.agent_action_bounds(env)
+    np.testing.assert_array_equal(got_low, lower)
+    np.testing.assert_array_equal(got_high, upper)
+    env.reset()
+    for u, expected in ((-1.0, lower), (0.0, prior), (1.0, upper)):
+        td = env.reset()
+        td["action"] = torch.full((12,), u)
+        env.step(td)
+        np.testing.assert_allclose(env.base_env.composer_env.task.last_action, expected, atol=1e-6)
+    with pytest.raises(ValueError, match="within the task's"):
+        torchrl_env.make_env("trot_energy", 0, action_prior=prior.tolist(), action_bounds=(low - 0.01, upper))
+    with pytest.raises(ValueError, match="need an action prior"):
+        torchrl_env.make_env("trot_energy", 0, action_bounds=(lower, upper))
+    # A training run with --prior_box writes a policy that acts only inside its box, on the plain task too.
+    logdir = str(tmp_path / "residual")
+    proc = _run("--total_steps", "30", "--logdir", logdir, "--action_prior", "tuned", "--prior_box", "0.1", *TINY)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    policy = load_policy(os.path.join(logdir, "policy.pt"))
+    np.testing.assert_allclose(policy.action_low, lower)
+    np.testing.assert_allclose(policy.action_high, upper)
+    plain = suite.load("laelaps", "trot_energy", task_kwargs={"random": 3})
+    action = policy(plain.reset().observation)
+    assert np.all(action >= lower) and np.all(action <= upper)
+    bad = _run("--total_steps", "30", "--logdir", str(tmp_path / "bad"), "--prior_box", "0.1", *TINY)
+    assert bad.returncode != 0 and "prior_box=0.1" in bad.stderr and "Traceback" not in bad.stderr

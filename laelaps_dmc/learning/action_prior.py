@@ -49,6 +49,24 @@ def check(prior, low, high) -> np.ndarray:
     return prior
 
 
+def residual_box(prior, low, high, fraction: float):
+    """The action box of a residual learner: `prior` +- `fraction` of each entry's range (high - low), within the
+    bounds (float64 lower, upper).
+
+    The agent's [-1, 1] then spans only this neighbourhood of the prior (the prior still at its 0), so its first,
+    least informed updates cannot leave the gait the prior encodes: residual policy learning (Silver et al.,
+    "Residual Policy Learning", arXiv:1812.06298, 2018; Johannink et al., "Residual Reinforcement Learning for Robot
+    Control", ICRA 2019), with the residual bounded. `fraction` 1 (or more) gives back the whole box.
+    """
+    prior = check(prior, low, high)
+    low, high = np.asarray(low, np.float64), np.asarray(high, np.float64)
+    if not (isinstance(fraction, (int, float)) and np.isfinite(fraction) and fraction > 0):
+        raise ValueError(f"residual box fraction {fraction!r} must be a finite number > 0 (a share of each "
+                         "entry's range)")
+    half = fraction * (high - low)
+    return np.maximum(low, prior - half), np.minimum(high, prior + half)
+
+
 def to_physical(u, low, high, prior: Optional[np.ndarray] = None) -> np.ndarray:
     """The physical action [m] of a normalised one u in [-1, 1]; `prior` None is the box's middle."""
     u, low, high = (np.asarray(v, np.float64) for v in (u, low, high))

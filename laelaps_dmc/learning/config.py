@@ -99,6 +99,11 @@ class LearnerConfig:
     action (0 at the prior). This is TD3+BC (Fujimoto & Gu 2021) with the prior gait as the behaviour; their
     alpha = 2.5 is prior_weight = 0.4. Scaling by |Q| keeps the pull the same across reward weights and as the
     critics grow. 0: none (the paper's SAC)."""
+    prior_box: float = 0.0
+    """With an action prior: the agent's action box narrowed to the prior +- this share of each entry's range
+    (clipped to the task's bounds; `action_prior.residual_box`), so the policy learns a bounded residual on the prior
+    gait and its first updates cannot throw it off the trot. policy.pt records the narrowed box, so the policy acts
+    within it on any task. 0: the whole box (the paper's)."""
 
     def __post_init__(self):
         object.__setattr__(self, "hidden_sizes", tuple(int(h) for h in self.hidden_sizes))
@@ -123,6 +128,13 @@ class LearnerConfig:
         if not (isinstance(self.prior_weight, (int, float)) and math.isfinite(self.prior_weight)
                 and self.prior_weight >= 0):
             raise ValueError(f"prior_weight={self.prior_weight!r} must be a finite number >= 0 (0: no prior term)")
+        if not (isinstance(self.prior_box, (int, float)) and math.isfinite(self.prior_box)
+                and 0.0 <= self.prior_box <= 1.0):
+            raise ValueError(f"prior_box={self.prior_box!r} must be a share of each action entry's range in [0, 1] "
+                             "(0: the whole box)")
+        if self.prior_box and self.action_prior == "box":
+            raise ValueError(f"prior_box={self.prior_box} narrows the action box around an action prior; "
+                             "action_prior='box' has none (give nominal, tuned or a gait JSON file)")
         if not 0.0 <= self.adam_beta1 < 1.0:
             raise ValueError(f"adam_beta1={self.adam_beta1!r} must lie in [0, 1)")
         if not self.hidden_sizes or min(self.hidden_sizes) < 1:

@@ -185,12 +185,15 @@ def observation_keys(env) -> tuple:
 class PriorActionScaling(ActionScaling):
     """`ActionScaling` whose zero lands on an action prior: the piecewise-affine map of `laelaps_dmc.learning.action_prior`.
 
-    The policy still acts in [-1, 1] and +-1 still reach the physical bounds; only the map in between moves.
+    The policy still acts in [-1, 1] and +-1 still reach the bounds `low`, `high`; only the map in between moves.
+    The bounds are the task's, or a box inside them around the prior (a residual learner's,
+    `action_prior.residual_box`): `low`, `high` then say where the agent's +-1 land.
     """
 
     def __init__(self, low, high, prior):
         low, high = np.asarray(low, np.float64), np.asarray(high, np.float64)
         prior = action_prior.check(prior, low, high)
+        self.low, self.high = low, high  # float64, as the agent's box is recorded (policy.pt's action_low / high)
         super().__init__(loc=torch.as_tensor((high + low) / 2, dtype=torch.float32),
                          scale=torch.as_tensor((high - low) / 2, dtype=torch.float32))
         self.register_buffer("prior", torch.as_tensor(prior, dtype=torch.float32))
@@ -206,9 +209,18 @@ class PriorActionScaling(ActionScaling):
         return (action - prior) / torch.where(action >= prior, up, down)
 
 
-def transform_env(base_env: ComposerWrapper, prior=None) -> TransformedEnv:
+def transform_env(base_env: ComposerWrapper, prior=None, bounds=None) -> TransformedEnv:
     """Adds the flat float32 `observation` (eq. 11 order), DoubleToFloat, the action scaling (onto the bounds, with
-    `prior` as the zero when given), InitTracker, StepCounter, RewardSum."""
+    `prior` as the zero when given; onto `bounds`, (lower, upper) inside the task's, instead when given: a residual
+    learner's box around `prior`), InitTracker, StepCounter, RewardSum."""
+    if bounds is not None and prior is None:
+        raise ValueError("action bounds narrower than the task's need an action prior (the residual's zero)")
+    physical = physical_action_bounds(base_env) if prior is not None else None
+    if bounds is not None:
+        bounds = tuple(np.asarray(b, np.float64).reshape(physical[0].shape) for b in bounds)
+        if np.any(bounds[0] < physical[0]) or np.any(bounds[1] > physical[1]) or np.any(bounds[0] >= bounds[1]):
+            raise ValueError(f"action bounds {[b.tolist() for b in bounds]} must lie within the task's "
+                             f"{[b.tolist() for b in physical]}, each lower edge below its upper one")
     keys = observation_keys(base_env.composer_env)
     spec = base_env.observation_spec
     multi_dim = [k for k in keys if len(spec[k].shape) >= 2]
@@ -222,7 +234,7 @@ def transform_env(base_env: ComposerWrapper, prior=None) -> TransformedEnv:
         # library) also squashes to [-1, 1] and rescales, and its target entropy -dim(A) refers to that space:
         # in metres, even a uniform policy has entropy sum(log(high - low)) = -23.8 < -12, and alpha would grow
         # without bound.
-        ActionScaling() if prior is None else PriorActionScaling(*physical_action_bounds(base_env), prior),
+        ActionScaling() if prior is None else PriorActionScaling(*(bounds or physical), prior),
         InitTracker(),
         StepCounter(),
         RewardSum(),  # writes EPISODE_REWARD_KEY
@@ -233,7 +245,8 @@ def transform_env(base_env: ComposerWrapper, prior=None) -> TransformedEnv:
 def make_env(task_name: str = "trot_energy", seed: Optional[int] = None, *,
              task_kwargs: Optional[Mapping[str, Any]] = None,
              environment_kwargs: Optional[Mapping[str, Any]] = None, device="cpu", metrics: bool = True,
-             action_prior=None, treadmill_share: float = 0.0, **wrapper_kwargs) -> TransformedEnv:
+             action_prior=None, action_bounds=None, treadmill_share: float = 0.0,
+             **wrapper_kwargs) -> TransformedEnv:
     """A TorchRL env for `laelaps_dmc.suite` task `task_name` (module level, so worker processes can pickle it).
 
     Args:
@@ -243,6 +256,8 @@ def make_env(task_name: str = "trot_energy", seed: Optional[int] = None, *,
       device: where the output tensordicts live (the physics stays on the CPU).
       metrics: add `task.metrics` under `"metrics"`.
       action_prior: None (the policy's zero is the middle of the bounds) or the physical action [m] it maps to.
+      action_bounds: None (the policy's +-1 reach the task's bounds) or (lower, upper) within them around
+        `action_prior`, where they land instead (a residual learner, `LearnerConfig.prior_box`).
       treadmill_share: on a curriculum task (`suite.CURRICULUM_TASKS`), the share of episodes run on the changing
         treadmill instead (`suite.treadmill_companion`; an `EpisodeMixture`); 0: none.
       **wrapper_kwargs: more `ComposerWrapper` arguments (`from_pixels`, `render_kwargs`, ...).
@@ -252,7 +267,8 @@ def make_env(task_name: str = "trot_energy", seed: Optional[int] = None, *,
         task_kwargs.setdefault("random", int(seed) % (2**32))
     env = suite.load(suite.DOMAIN, task_name, task_kwargs=task_kwargs, environment_kwargs=environment_kwargs)
     if not treadmill_share:
-        return transform_env(ComposerWrapper(env=env, device=device, metrics=metrics, **wrapper_kwargs), action_prior)
+        return transform_env(ComposerWrapper(env=env, device=device, metrics=metrics, **wrapper_kwargs), action_prior,
+                             action_bounds)
     if not 0.0 < treadmill_share < 1.0:
         raise ValueError(f"treadmill_share={treadmill_share!r} must be in [0, 1)")
     name, kwargs = suite.treadmill_companion(task_name, task_kwargs)
@@ -266,7 +282,7 @@ def make_env(task_name: str = "trot_energy", seed: Optional[int] = None, *,
     wrapped = [ComposerWrapper(env=e, device=device, metrics=metrics, metric_keys=keys, **wrapper_kwargs)
                for e in (env, belt)]
     mixture = EpisodeMixture(wrapped, [1.0 - treadmill_share, treadmill_share], seed=seed)
-    return transform_env(mixture, action_prior)
+    return transform_env(mixture, action_prior, action_bounds)
 
 
 def physical_action_bounds(env):
@@ -276,6 +292,16 @@ def physical_action_bounds(env):
         inner = inner.base_env
     spec = _inner_env(inner._env if isinstance(inner, ComposerWrapper) else inner).action_spec()  # pylint: disable=protected-access
     return np.asarray(spec.minimum, dtype=np.float64), np.asarray(spec.maximum, dtype=np.float64)
+
+
+def agent_action_bounds(env: TransformedEnv):
+    """(low, high) float64 arrays of where the agent's -1 and +1 land in `env` (a `make_env` env): the task's bounds,
+    or a residual learner's narrower box (`make_env`'s `action_bounds`)."""
+    transforms = env.transform if isinstance(env.transform, Compose) else [env.transform]
+    for t in transforms:
+        if isinstance(t, PriorActionScaling):
+            return t.low.copy(), t.high.copy()
+    return physical_action_bounds(env)
 
 
 def physical_action(normalized, low, high, prior=None) -> np.ndarray:

@@ -16,7 +16,8 @@ from laelaps_dmc.training.run import Run
 
 
 def env_arguments(cfg: RunConfig, training: bool = False, terrain_level: Optional[float] = None) -> Dict[str, Any]:
-    """`torchrl_env.make_env` keyword arguments of the run: task and environment kwargs, the action prior [m].
+    """`torchrl_env.make_env` keyword arguments of the run: task and environment kwargs, the action prior [m] and,
+    with --prior_box, the agent's narrowed action box ([lower, upper], physical units).
 
     training: those of the training environments, at --train_physics_timestep when it is set (the evaluation
     environment always runs at the task's own step)."""
@@ -33,13 +34,21 @@ def env_arguments(cfg: RunConfig, training: bool = False, terrain_level: Optiona
         prior = action_prior.resolve(cfg.learner.action_prior, spec.minimum, spec.maximum, task.nominal_action)
     except (ValueError, FileNotFoundError) as e:
         raise cli.FlagError(f"--action_prior={cfg.learner.action_prior!r}: {e}") from None
+    bounds = None
+    if cfg.learner.prior_box:  # a residual learner: the agent's box is a neighbourhood of the prior
+        if cfg.backend == "mjx":
+            raise cli.FlagError(f"--prior_box={cfg.learner.prior_box} is not supported by --backend mjx (its env "
+                                "acts on the whole box); use --backend mujoco or --prior_box 0")
+        bounds = [b.tolist() for b in action_prior.residual_box(prior, spec.minimum, spec.maximum,
+                                                                 cfg.learner.prior_box)]
     if cfg.treadmill_share:
         try:
             suite.treadmill_companion(cfg.task, task_kwargs)
         except ValueError as e:
             raise cli.FlagError(f"--treadmill_share={cfg.treadmill_share}: {e}") from None
     return {"task_kwargs": task_kwargs, "environment_kwargs": cfg.environment_kwargs,
-            "action_prior": None if prior is None else prior.tolist(), "treadmill_share": float(cfg.treadmill_share)}
+            "action_prior": None if prior is None else prior.tolist(), "action_bounds": bounds,
+            "treadmill_share": float(cfg.treadmill_share)}
 
 
 def training_task_kwargs(cfg: RunConfig, terrain_level: Optional[float] = None) -> Dict[str, Any]:
@@ -79,7 +88,7 @@ def build_run(cfg: RunConfig, ckpt, saved_json) -> Run:
         eval_env = torchrl_env.make_env(cfg.task, cfg.seed + 10_000, **env_kwargs)
     except (TypeError, ValueError) as e:
         raise cli.FlagError(f"cannot build task {cfg.task!r} with {env_kwargs}: {e}") from None
-    low, high = torchrl_env.physical_action_bounds(eval_env)  # the agent acts in [-1, 1]
+    low, high = torchrl_env.agent_action_bounds(eval_env)  # what the agent's [-1, 1] spans
     env_info = {"obs_dim": torchrl_env.flat_observation_dim(eval_env),
                 "action_dim": int(eval_env.action_spec_unbatched.shape[-1]),
                 "observation_keys": list(torchrl_env.observation_keys(eval_env.base_env.composer_env)),
