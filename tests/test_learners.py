@@ -367,6 +367,18 @@ def test_a_residual_box_bounds_the_learner_around_its_prior_and_the_policy_file_
         td["action"] = torch.full((12,), u)
         env.step(td)
         np.testing.assert_allclose(env.base_env.composer_env.task.last_action, expected, atol=1e-6)
+    # The agent sees [-1, 1], and the learner's untrained deterministic actor acts at the prior.
+    agent_spec = env.action_spec_unbatched
+    np.testing.assert_array_equal(agent_spec.space.low.numpy(), -1.0)
+    np.testing.assert_array_equal(agent_spec.space.high.numpy(), 1.0)
+    from torchrl.envs.utils import ExplorationType, set_exploration_type
+    from laelaps_dmc.config import LearnerConfig
+    from laelaps_dmc.learning import learners
+    learner = learners.make_learner(LearnerConfig(action_prior="tuned", actor_init_scale=0.01, prior_box=0.1), env)
+    with set_exploration_type(ExplorationType.DETERMINISTIC), torch.no_grad():
+        env.step(learner.policy(env.reset()))
+    acted = env.base_env.composer_env.task.last_action
+    assert np.all(np.abs(acted - prior) <= 0.02 * (upper - lower))
     with pytest.raises(ValueError, match="within the task's"):
         torchrl_env.make_env("trot_energy", 0, action_prior=prior.tolist(), action_bounds=(low - 0.01, upper))
     with pytest.raises(ValueError, match="need an action prior"):

@@ -27,7 +27,7 @@ from typing import Any, Mapping, Optional, Sequence
 import numpy as np
 import torch
 from dm_control import composer
-from torchrl.data import Composite, Unbounded
+from torchrl.data import Bounded, Composite, Unbounded
 from torchrl.envs import (ActionScaling, CatTensors, Compose, DoubleToFloat, EnvBase, FlattenObservation, InitTracker,
                           RewardSum, StepCounter, TransformedEnv)
 from torchrl.envs.libs.dm_control import DMControlWrapper
@@ -199,6 +199,12 @@ class PriorActionScaling(ActionScaling):
         self.register_buffer("prior", torch.as_tensor(prior, dtype=torch.float32))
         self.register_buffer("scale_up", torch.as_tensor(high - prior, dtype=torch.float32))
         self.register_buffer("scale_down", torch.as_tensor(prior - low, dtype=torch.float32))
+
+    def _transform_leaf(self, leaf_spec):
+        # The agent's box is [-1, 1] whatever the bounds: TorchRL maps the task's spec through loc and scale, which
+        # for a residual box narrower than the task's would advertise more than [-1, 1] (and the actor's
+        # TanhNormal would then span it).
+        return Bounded(low=-1.0, high=1.0, shape=leaf_spec.shape, device=leaf_spec.device, dtype=leaf_spec.dtype)
 
     def _inv_apply_transform(self, action: torch.Tensor) -> torch.Tensor:  # policy [-1, 1] -> env [m]
         prior, up, down = (t.to(action.device) for t in (self.prior, self.scale_up, self.scale_down))
