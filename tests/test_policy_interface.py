@@ -95,7 +95,8 @@ def test_the_onnx_file_tells_the_robot_its_agent_step_and_is_refused_at_another(
     export.export(_policy_file(tmp_path, {"control_timestep": 0.1}), onnx_path)
     meta = policy_lib._onnx_session(onnx_path).get_modelmeta().custom_metadata_map
     assert json.loads(meta["interface"]) == {"leg_groups": "leg", "phase_gains": False, "control_timestep": 0.1,
-                                             "history": 10, "observation_period": 0.05, "step_progress": False}
+                                             "history": 10, "observation_period": 0.05, "step_progress": False,
+                                             "observe_last_action": False}
     assert robustness.policy_task_kwargs(onnx_path) == {"control_timestep": 0.1}
     with pytest.raises(ValueError, match="control_timestep"):
         policy_lib.make_policy(onnx_path, suite.load("laelaps", "trot_energy", task_kwargs={"random": 0}))

@@ -38,6 +38,26 @@ def test_observation_spec_is_90_numbers_of_imu_history():
     assert flatten_observation(with_progress.reset().observation).shape == (91,)
 
 
+def test_last_action_is_observed_as_a_share_of_its_box():
+    """With observe_last_action the observation ends with the action just applied, mapped to [-1, 1] of its box
+    (clipped as the task clips it), zeros at an episode's start; a grouped or gains action keeps its own size."""
+    env = _env(task_kwargs={"observe_last_action": True, "time_limit": 1.5})
+    spec = env.action_spec()
+    first = env.reset().observation
+    np.testing.assert_array_equal(first["last_action"], np.zeros(12))
+    assert flatten_observation(first).shape == (102,)
+    action = spec.minimum + np.linspace(0.0, 1.0, 12) * (spec.maximum - spec.minimum)
+    action[0] = spec.maximum[0] + 1.0  # beyond the box: observed as the clipped action
+    ts = env.step(action)
+    expected = np.linspace(-1.0, 1.0, 12)
+    expected[0] = 1.0
+    np.testing.assert_allclose(ts.observation["last_action"], expected, atol=1e-12)
+    np.testing.assert_allclose(flatten_observation(ts.observation)[-12:], expected, atol=1e-6)
+    np.testing.assert_array_equal(env.reset().observation["last_action"], np.zeros(12))  # a new episode forgets it
+    gains = _env("trot_energy_gains", task_kwargs={"observe_last_action": True, "leg_groups": "same"})
+    assert gains.observation_spec()["last_action"].shape == gains.action_spec().shape == (7,)
+
+
 def test_a_new_imu_frame_every_50_ms():
     env = _env()
     sensor = env.task.robot.imu_sensors["velocity"]

@@ -174,10 +174,11 @@ def test_replay_undo_log_restores_a_wrapped_buffer(tmp_path):
     assert os.path.isdir(scratch)
 
 
-def test_step_progress_is_appended_to_the_observation():
-    env = make_env("trot", seed=0, task_kwargs={"step_progress": True, **SHORT})
+@pytest.mark.parametrize("option, size", [("step_progress", 91), ("observe_last_action", 102)])
+def test_optional_observations_are_appended(option, size):
+    env = make_env("trot", seed=0, task_kwargs={option: True, **SHORT})
     check_env_specs(env)
-    assert env.observation_spec["observation"].shape == (91,)
+    assert env.observation_spec["observation"].shape == (size,)
     record = _record_timesteps(env)
     td = env.rand_step(env.reset())
     np.testing.assert_array_equal(td["next", "observation"].numpy(), flatten_observation(record[-1][1].observation))

@@ -88,6 +88,10 @@ class TaskConfig:
     """PV damping (hip, knee) [N m s/rad]."""
     step_progress: bool = False
     """Adds the gait phase t mod T_step / T_step to the observations (off in the paper)."""
+    observe_last_action: bool = False
+    """Adds the last agent action to the observations, each entry as a share of its box, 2 (a - mid) / (upper -
+    lower) in [-1, 1], zeros before the first step (legged_gym's `last_actions`; off in the paper): what the robot
+    itself commanded, so a policy priced for its action changes (`weights.w_action_rate`) sees what it changes from."""
     init_yaw_noise: float = 0.02
     """Half-width of the uniform initial yaw [rad]."""
     init_perturbation: float = 0.0

@@ -101,7 +101,10 @@ class Trot(composer.Task):
         period = cfg.gait.T_step
         step_progress = observable.Generic(lambda physics: np.array([np.mod(physics.time(), period) / period]))
         step_progress.enabled = bool(cfg.step_progress)
-        self._task_observables = {"step_progress": step_progress}
+        self._observed_action = np.zeros(self.action_layout[0].shape)  # `observe_last_action`'s, in [-1, 1]
+        last_action = observable.Generic(lambda physics: self._observed_action.copy())
+        last_action.enabled = bool(cfg.observe_last_action)
+        self._task_observables = {"step_progress": step_progress, "last_action": last_action}
         if cfg.privileged_state:  # for the critic only; sampled with the IMU, latest sample
             state = observable.Generic(lambda physics: privileged.privileged_state(self, physics))
             state.configure(update_interval=cfg.observation_substeps, enabled=True)
@@ -332,6 +335,7 @@ class Trot(composer.Task):
         self._meter.reset()
         self._x_start = None  # set after the arena hooks ran (belt reset): see `_position`
         self._previous_agent_action = None  # the first step's action changes nothing (`w_action_rate`)
+        self._observed_action = np.zeros_like(self._observed_action)  # no action yet (`observe_last_action`)
         self._max_abs_yaw = abs(yaw)
         self._reward = 0.0
         self._failed = self._reached_goal = self._limit_ended = False
@@ -365,6 +369,10 @@ class Trot(composer.Task):
     def before_step(self, physics, action, random_state):
         self._action = self.validate_action(action)
         self._action_change_sq = self._measure_action_change(action)
+        if self._config.observe_last_action:
+            lower, upper, _ = self.action_layout
+            clipped = np.clip(np.asarray(action, np.float64).reshape(lower.shape), lower, upper)
+            self._observed_action = 2.0 * (clipped - 0.5 * (lower + upper)) / (upper - lower)
         if self._x_start is None:
             self._x_start, _ = self._position(physics)
             self._z_start = float(physics.bind(self._robot.trunk).xpos[2])

@@ -146,8 +146,9 @@ def task_params(task_name: str, task_kwargs: Optional[Dict[str, Any]] = None, mo
     config = suite.task_config(task_name, **task_kwargs)
     if config.randomization.enabled:
         raise ValueError("the MJX backend does not run domain randomisation (randomize_* task arguments)")
-    if config.step_progress:
-        raise ValueError("the MJX backend does not add the step_progress observation")
+    for name in ("step_progress", "observe_last_action"):
+        if getattr(config, name):
+            raise ValueError(f"the MJX backend does not add the {name} observation (MuJoCo backend only)")
     for name, off in (("push", 0.0), ("imu_noise", 0.0), ("privileged_state", False), ("action_blend", 0.0),
                       ("torque_limit_termination", 0.0)):
         if getattr(config, name) != off:
