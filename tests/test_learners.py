@@ -242,6 +242,26 @@ def test_actor_warmup_updates_train_the_critics_alone_first(algo):
     assert not all(torch.equal(a, b) for a, b in zip(actor0, learner.actor.parameters()))
 
 
+def test_actor_lr_slows_the_actor_alone():
+    """Adam's first step moves each parameter by about its learning rate: with actor_lr 1e-5 the actor moves ~30 times
+    less than the critics at lr 3e-4; a bad actor_lr is refused with its value."""
+    from laelaps_dmc.learning import agent as agent_lib, learners
+    from laelaps_dmc.config import LearnerConfig
+    env = torchrl_env.make_env("trot_energy", 0)
+    learner = learners.make_learner(LearnerConfig(actor_lr=1e-5, batch_size=16), env)
+    buffer = agent_lib.make_replay_buffer(64, 16)
+    buffer.extend(env.rollout(16, break_when_any_done=False).reshape(-1).select(*agent_lib.REPLAY_KEYS))
+    actor0 = [p.detach().clone() for p in learner.actor.parameters()]
+    critic0 = [p.detach().clone() for p in learner.loss.qvalue_network_params.values(True, True)]
+    learner.update(buffer.sample())
+    actor_step = max(float((a - b).abs().max()) for a, b in zip(actor0, learner.actor.parameters()))
+    critic_step = max(float((a - b).abs().max())
+                      for a, b in zip(critic0, learner.loss.qvalue_network_params.values(True, True)))
+    assert 0 < actor_step <= 1.01e-5 and critic_step == pytest.approx(3e-4, rel=0.01)
+    with pytest.raises(ValueError, match="actor_lr=-0.001"):
+        LearnerConfig(actor_lr=-1e-3)
+
+
 def test_the_sample_efficient_preset_is_the_benchmarked_configuration():
     sys.path.insert(0, os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "benchmarks"))
     import sample_efficiency

@@ -155,11 +155,13 @@ def make_crossq_loss(actor, qvalue, *, gamma: float = 0.99, alpha_init: float = 
     return loss
 
 
-def make_optimizers(loss, lr: float = 3e-4, alpha_lr: Optional[float] = None, betas=(0.9, 0.999)):
-    """Adam for the actor, for the critics and for log(alpha) (SB3 uses the same lr for all three)."""
+def make_optimizers(loss, lr: float = 3e-4, alpha_lr: Optional[float] = None, betas=(0.9, 0.999),
+                    actor_lr: Optional[float] = None):
+    """Adam for the actor, for the critics and for log(alpha) (SB3 uses the same lr for all three; `actor_lr` and
+    `alpha_lr` override it for one of them)."""
     actor_params = list(loss.actor_network_params.flatten_keys().values())
     critic_params = list(loss.qvalue_network_params.flatten_keys().values())
-    return {"actor": optim.Adam(actor_params, lr=lr, betas=betas),
+    return {"actor": optim.Adam(actor_params, lr=lr if actor_lr is None else actor_lr, betas=betas),
             "critic": optim.Adam(critic_params, lr=lr, betas=betas),
             "alpha": optim.Adam([loss.log_alpha], lr=lr if alpha_lr is None else alpha_lr, betas=betas)}
 

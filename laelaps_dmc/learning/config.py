@@ -48,6 +48,10 @@ class LearnerConfig:
     """Minibatch size (paper)."""
     lr: float = 3e-4
     """Adam learning rate of actor, critics and entropy coefficient (paper)."""
+    actor_lr: float = 0.0
+    """The actor's own Adam learning rate; 0: lr (the paper's one rate). Below lr the policy moves slower than the
+    critics fit it (CleanRL's SAC: policy_lr 3e-4 against q_lr 1e-3), so a learner started at a good gait follows a
+    fitted Q rather than its first noisy estimates."""
     gamma: float = 0.99
     """Discount (SB3 default)."""
     tau: float = 0.005
@@ -112,6 +116,8 @@ class LearnerConfig:
             raise ValueError(f"critic_hidden_sizes={list(self.critic_hidden_sizes)} must be positive integers")
         if not 0.0 <= self.dropout < 1.0:
             raise ValueError(f"dropout={self.dropout!r} must lie in [0, 1)")
+        if not (isinstance(self.actor_lr, (int, float)) and math.isfinite(self.actor_lr) and self.actor_lr >= 0):
+            raise ValueError(f"actor_lr={self.actor_lr!r} must be a finite learning rate >= 0 (0: lr)")
         if int(self.policy_delay) != self.policy_delay or self.policy_delay < 1:
             raise ValueError(f"policy_delay={self.policy_delay!r} must be an integer >= 1")
         if not (isinstance(self.actor_init_scale, (int, float)) and math.isfinite(self.actor_init_scale)

@@ -78,7 +78,8 @@ class SACLearner:
             _shrink_last_layer(self.actor_mlp(), config.actor_init_scale, config.actor_init_std)
         self.loss, self.target_updater = self._make_loss()
         self.loss = self.loss.to(self.device)
-        self.optimizers = agent_lib.make_optimizers(self.loss, lr=config.lr, betas=(config.adam_beta1, 0.999))
+        self.optimizers = agent_lib.make_optimizers(self.loss, lr=config.lr, betas=(config.adam_beta1, 0.999),
+                                                    actor_lr=config.actor_lr or None)
         self.updates = 0
         if config.prior_weight:
             self.LOG_KEYS = (*type(self).LOG_KEYS, "loss_prior")

@@ -18,7 +18,7 @@ TASKS = suite.TASKS_BY_DOMAIN[suite.DOMAIN]
 
 _LOWER_BOUNDS = {"total_steps": 1, "num_workers": 1, "frames_per_batch": 1, "eval_every": 0, "eval_episodes": 1,
                  "checkpoint_every": 1, "torch_threads": 0, "buffer_size": 1, "batch_size": 1, "learning_starts": 0,
-                 "lr": 0.0, "utd_ratio": 0.0, "alpha_init": 0.0, "eval_every_seconds": 0.0,
+                 "lr": 0.0, "actor_lr": 0.0, "utd_ratio": 0.0, "alpha_init": 0.0, "eval_every_seconds": 0.0,
                  "max_train_seconds": 0.0, "num_envs": 1, "keep_best_max_yaw": 0.0,
                  "torque_limit_termination": 0.0}
 _ENUMS = {"task": TASKS, "activation": ("relu", "tanh", "elu"), "preset": ("",) + tuple(config_lib.PRESETS),
