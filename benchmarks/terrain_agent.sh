@@ -27,6 +27,8 @@ TREADMILL_SHARE=${TREADMILL_SHARE:-0}
 EVAL_EVERY=${EVAL_EVERY:-2000}
 # A cap on the training wall-clock in seconds (train --max_train_seconds; 0 = none, STEPS alone ends the run).
 MAX_TRAIN_SECONDS=${MAX_TRAIN_SECONDS:-0}
+# Further train flags, after the recipe's own so they win (e.g. TRAIN_ARGS="--target_entropy -24 --actor_lr 1e-4").
+TRAIN_ARGS=${TRAIN_ARGS:-}
 cd "$(dirname "$0")/.."
 export MUJOCO_GL=${MUJOCO_GL:-egl}
 mkdir -p "$DIR"  # the seeds' logs sit beside their run directories
@@ -39,7 +41,7 @@ for seed in $SEEDS; do
       --task_kwargs "$KWARGS" --preset sample_efficient --prior_weight 0.1 \
       --keep_best return --eval_every "$EVAL_EVERY" --max_train_seconds "$MAX_TRAIN_SECONDS" --eval_episodes 5 \
       --torch_threads 1 --noprogress \
-      --treadmill_share "$TREADMILL_SHARE" $RESUME 2>&1 | tee -a "$LOG"
+      --treadmill_share "$TREADMILL_SHARE" $TRAIN_ARGS $RESUME 2>&1 | tee -a "$LOG"
   # A run stopped by a signal exits 0 with its checkpoint written: stop here rather than start the next seed.
   if tail -n 3 "$LOG" | grep -q "stopped by signal"; then
     echo "seed $seed was stopped before its last step; run this script again with the same DIR to resume it"
