@@ -27,7 +27,8 @@
 # swing set of the four gains into the action (task argument phase_gains; PRIOR must then hold 20 numbers, e.g. a
 # tune_gait search with phase_gains) and adds _phase to the name. PRIOR_BOX=0.1 makes the learner a bounded residual
 # on the prior: its action box is the prior +- 0.1 of each entry's range (--prior_box), and adds _box0.1 to the
-# name. DRY_RUN=1 prints the sweep directory, task arguments and run arguments and stops.
+# name. ACTOR_LR=3e-5 gives the actor its own, slower learning rate (--actor_lr; the critics keep 3e-4) and adds
+# _alr3e-5 to the name. DRY_RUN=1 prints the sweep directory, task arguments and run arguments and stops.
 # Resumable: run it again with the same DIR and settings. It outlives a machine through its snapshot
 # (`bash benchmarks/campaign_snapshot.sh DIR`, committed as trials finish, in benchmarks/results/campaign/<sweep>): on
 # a new machine, with no sweep in DIR yet, the snapshot's settings and evaluated trials are copied in first.
@@ -59,6 +60,10 @@ fi
 if [ "${PRIOR_BOX:-0}" != "0" ]; then
   YAW_RUN="$YAW_RUN, \"prior_box\": $PRIOR_BOX"
   PRIOR_TAG="${PRIOR_TAG}_box$PRIOR_BOX"
+fi
+if [ "${ACTOR_LR:-0}" != "0" ]; then
+  YAW_RUN="$YAW_RUN, \"actor_lr\": $ACTOR_LR"
+  PRIOR_TAG="${PRIOR_TAG}_alr$ACTOR_LR"
 fi
 RUN="{\"eval_every\": 1000, \"eval_episodes\": 5, \"keep_best\": \"cost_of_transport\", \"prior_weight\": 0.4, \"action_prior\": \"$PRIOR\"$YAW_RUN}"
 export MUJOCO_GL=${MUJOCO_GL:-egl}
