@@ -46,7 +46,8 @@ def _rows(logdir):
 @pytest.fixture(scope="module")
 def tiny_run(tmp_path_factory):
     logdir = str(tmp_path_factory.mktemp("tiny") / "run")
-    proc = _run("--total_steps", "120", "--logdir", logdir, "--eval_every", "60", "--checkpoint_every", "60", *TINY)
+    proc = _run("--total_steps", "120", "--logdir", logdir, "--eval_every", "60", "--checkpoint_every", "60",
+                "--keep_eval_actors", *TINY)
     assert proc.returncode == 0, proc.stderr[-3000:]
     return logdir, proc
 
@@ -126,6 +127,23 @@ def test_best_policy_is_the_actor_of_the_best_evaluation(tiny_run):
     # The checkpoint remembers the bar, so a resumed run only replaces the file with a better evaluation.
     ckpt = torch.load(os.path.join(logdir, "checkpoint.pt"), weights_only=True)
     assert ckpt["stats"]["best_eval"]["score"] == data["evaluation"]["score"]
+
+
+def test_every_evaluations_actor_is_kept_for_a_later_choice(tiny_run):
+    """--keep_eval_actors: one policy file per evaluation row, named by its step, holding that evaluation; the one at
+    the best evaluation's step acts as best_policy.pt does."""
+    logdir, _ = tiny_run
+    evals = [r for r in _rows(logdir) if r["kind"] == "eval"]
+    names = sorted(os.listdir(os.path.join(logdir, "eval_actors")))
+    assert names == [f"step_{int(r['step']):08d}.pt" for r in evals]
+    best = torch.load(os.path.join(logdir, train.BEST_POLICY_FILE), weights_only=True)
+    for row, name in zip(evals, names):
+        data = torch.load(os.path.join(logdir, "eval_actors", name), weights_only=True)
+        assert data["step"] == int(row["step"])
+        assert data["evaluation"]["return"] == pytest.approx(float(row["return"]), rel=1e-5)
+    kept = load_policy(os.path.join(logdir, "eval_actors", f"step_{best['step']:08d}.pt"))
+    obs = np.random.default_rng(0).normal(size=kept.obs_dim).astype(np.float32)
+    np.testing.assert_array_equal(kept(obs), load_policy(os.path.join(logdir, train.BEST_POLICY_FILE))(obs))
 
 
 def test_a_best_policy_ahead_of_the_checkpoint_survives_a_resume(tiny_run, tmp_path):

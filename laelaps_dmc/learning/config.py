@@ -214,6 +214,10 @@ class RunConfig:
     keep_best_no_torque_limit: bool = False
     """With keep_best return or cost_of_transport, keep only an evaluation in which no motor sat at its torque limit
     after the first gait cycle (`torque_limit_share` 0 in every episode; issue 27's agents must not hit a limit)."""
+    keep_eval_actors: bool = False
+    """Also write every evaluation's actor, with that evaluation, to eval_actors/step_<step>.pt (a policy file each,
+    ~0.4 MB for 256x256), so that the actor to ship can be chosen afterwards on episodes no evaluation used
+    (`benchmarks/select_actor.py`) rather than by the noise of eval_episodes episodes."""
     device: str = "cpu"
     """Torch device of the learner and the policy; the physics always runs on the CPU."""
     torch_threads: int = 0

@@ -22,6 +22,8 @@ from laelaps_dmc.config import RunConfig
 
 CONFIG_FILE, CHECKPOINT_FILE, POLICY_FILE, REPLAY_DIR = "config.json", "checkpoint.pt", "policy.pt", "replay_buffer"
 BEST_POLICY_FILE = "best_policy.pt"
+#: --keep_eval_actors: every evaluation's actor, eval_actors/step_<step>.pt
+EVAL_ACTORS_DIR = "eval_actors"
 
 
 def git_commit():

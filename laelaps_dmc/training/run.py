@@ -18,7 +18,7 @@ from laelaps_dmc.config import RunConfig
 from laelaps_dmc.learning import checkpoints
 from laelaps_dmc.learning.checkpoints import CheckpointError
 from laelaps_dmc.training.best import BEST_EVAL_KEYS, beats, best_evaluation, evaluation_score
-from laelaps_dmc.training.logdir import BEST_POLICY_FILE, CHECKPOINT_FILE, POLICY_FILE, REPLAY_DIR
+from laelaps_dmc.training.logdir import BEST_POLICY_FILE, CHECKPOINT_FILE, EVAL_ACTORS_DIR, POLICY_FILE, REPLAY_DIR
 
 
 class Run:
@@ -108,6 +108,10 @@ class Run:
         self.stats["last_eval"] = result
         self._log("eval", **result)
         self._keep_if_best(result)
+        if self.cfg.keep_eval_actors:  # for a later choice among them on held-out episodes (model selection)
+            os.makedirs(self.path(EVAL_ACTORS_DIR), exist_ok=True)
+            name = os.path.join(EVAL_ACTORS_DIR, f"step_{self.counters['step']:08d}.pt")
+            checkpoints.save_checkpoint(self.path(name), {**self.policy_file(), "evaluation": dict(result)})
         return time.perf_counter() - t0
 
     def _keep_if_best(self, result):
