@@ -16,7 +16,8 @@ side tracking camera, 320x240).
 
   * observation_space: Box(-inf, inf, (90,), float32): `observations.flatten_observation` of the dm_env
     observation (IMU velocity [m/s], gyro [rad/s], roll-pitch-yaw [rad], 10-frame histories, oldest first), plus
-    step_progress (91) and the last action (+ its size) when the task enables them. The same vector the TorchRL agent and `load_policy` use.
+    step_progress (91) and the last action (+ its size) when the task enables them. The same vector the TorchRL
+    agent and `load_policy` use.
   * action_space: Box(low, high, (12,), float64), `env.action_spec()`: (x0, y0, a) per leg RF, RH, LF, LH [m].
     Physical units, not [-1, 1]: SB3's SAC rescales Box actions itself; CleanRL's SAC scales by the bounds.
   * One step is one agent step, 0.5 s of simulated time. `terminated` on a fall (dm_env discount 0), `truncated`
