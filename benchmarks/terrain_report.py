@@ -284,7 +284,8 @@ def report(args) -> int:
 def parse(argv=None):
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--runs", required=True, help="the DIR of benchmarks/terrain_agent.sh")
-    p.add_argument("--policy_file", default="best_policy.pt", choices=["best_policy.pt", "policy.pt", "selected_policy.pt"],
+    p.add_argument("--policy_file", default="best_policy.pt",
+                   choices=["best_policy.pt", "policy.pt", "selected_policy.pt"],
                    help="which actor of each run is benchmarked and shipped (selected_policy.pt: the one "
                         "benchmarks/select_actor.py chose on validation episodes)")
     p.add_argument("--results_dir", default=os.path.join(ROOT, "benchmarks", "results", "terrain_agent"))

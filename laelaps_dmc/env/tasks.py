@@ -103,7 +103,8 @@ class Trot(composer.Task):
         step_progress.enabled = bool(cfg.step_progress)
         self._observed_action = np.zeros(self.action_layout[0].shape)  # `observe_last_action`'s, in [-1, 1]
         last_action = observable.Generic(lambda physics: self._observed_action.copy())
-        last_action.enabled = bool(cfg.observe_last_action)
+        # Sampled with the IMU, not every substep: it changes only at a step's start.
+        last_action.configure(update_interval=cfg.observation_substeps, enabled=bool(cfg.observe_last_action))
         self._task_observables = {"step_progress": step_progress, "last_action": last_action}
         if cfg.privileged_state:  # for the critic only; sampled with the IMU, latest sample
             state = observable.Generic(lambda physics: privileged.privileged_state(self, physics))
@@ -368,11 +369,12 @@ class Trot(composer.Task):
     # --- one agent step ---------------------------------------------------------------------------------------------
     def before_step(self, physics, action, random_state):
         self._action = self.validate_action(action)
-        self._action_change_sq = self._measure_action_change(action)
-        if self._config.observe_last_action:
-            lower, upper, _ = self.action_layout
-            clipped = np.clip(np.asarray(action, np.float64).reshape(lower.shape), lower, upper)
-            self._observed_action = 2.0 * (clipped - 0.5 * (lower + upper)) / (upper - lower)
+        if self._config.weights.w_action_rate > 0 or self._config.observe_last_action:
+            lower, upper, _ = self.action_layout  # the agent's action as it acted: clipped, in its own layout
+            agent_action = np.clip(np.asarray(action, np.float64).reshape(lower.shape), lower, upper)
+            self._action_change_sq = self._measure_action_change(agent_action)
+            if self._config.observe_last_action:
+                self._observed_action = 2.0 * (agent_action - 0.5 * (lower + upper)) / (upper - lower)
         if self._x_start is None:
             self._x_start, _ = self._position(physics)
             self._z_start = float(physics.bind(self._robot.trunk).xpos[2])
@@ -382,13 +384,12 @@ class Trot(composer.Task):
         self._tick = 0
         self._substep = 0
 
-    def _measure_action_change(self, action) -> float:
+    def _measure_action_change(self, agent_action) -> float:
         """sum_j ((a_j - a_prev,j) / (upper_j - lower_j))^2 of the agent's (clipped, grouped) action against the
         previous step's (`rewards.StepRecord.action_change_sq`); 0 on an episode's first step and without a weight."""
         if not self._config.weights.w_action_rate > 0:
             return 0.0
         lower, upper, _ = self.action_layout
-        agent_action = np.clip(np.asarray(action, np.float64).reshape(lower.shape), lower, upper)
         previous, self._previous_agent_action = self._previous_agent_action, agent_action
         if previous is None:
             return 0.0

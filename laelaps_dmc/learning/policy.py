@@ -264,10 +264,9 @@ def make_policy(spec, env, seed: Optional[int] = None) -> PolicyFn:
 
 #: Task arguments that fix how a policy meets its task rather than the world it acts in: the action's layout
 #: (`leg_groups`, and `phase_gains` on a gains task), the agent step (`control_timestep`) and the observation
-#: (eq. 11's `history` of frames every `observation_period`, the optional `step_progress` and
-#: `observe_last_action`). A policy trained
-#: with one value acts wrongly under another, silently where the sizes still match (an agent step of 0.1 s run at
-#: 0.5 s), so it runs only where its training task's values hold.
+#: (eq. 11's `history` of frames every `observation_period`, the optional `step_progress` and `observe_last_action`).
+#: A policy trained with one value acts wrongly under another, silently where the sizes still match (an agent step
+#: of 0.1 s run at 0.5 s), so it runs only where its training task's values hold.
 INTERFACE_KWARGS = ("leg_groups", "phase_gains", "control_timestep", "history", "observation_period",
                     "step_progress", "observe_last_action")
 
