@@ -12,7 +12,8 @@ seeds: the highest worst-condition goal rate, then the highest mean goal rate, t
 selection.json (every candidate's summary and per-condition goal rates) and selection.md to --output_dir, and the
 chosen actor as selected_policy.pt into the run (`terrain_report.py --policy_file selected_policy.pt` benchmarks
 and ships it) and --output_dir; its numbers on the test episodes are then `python -m laelaps_dmc.evaluate --suite robustness --policy .../selected_policy.pt`.
-Cost: one candidate x 12 conditions x 5 episodes is ~5 min on one core.
+Cost: the benchmark's 10 episodes x 12 conditions took 8-10 min per policy on one core (2026-12-25), so one
+candidate at 5 episodes is about half that.
 """
 
 from __future__ import annotations
