@@ -127,14 +127,17 @@ def build_model(policy: Policy):
 
 def metadata(policy: Policy) -> dict:
     """String metadata stored in the ONNX file (readable from onnxruntime's `get_modelmeta().custom_metadata_map`)."""
+    trained = interface(policy.config.get("task_kwargs"), policy.task_name)
     return {
         "task_name": policy.task_name, "step": str(policy.step), "source": os.path.basename(policy.path),
         "obs_dim": str(policy.obs_dim), "action_dim": str(policy.action_dim),
         "observation_keys": json.dumps(list(policy.observation_keys)),
         "action_low": json.dumps(policy.action_low.tolist()), "action_high": json.dumps(policy.action_high.tolist()),
-        "action_units": "m: (x0, y0, a) per leg, legs RF, RH, LF, LH",
-        # How the robot must run it: the agent step [s], the action's legs, the IMU history (policy.INTERFACE_KWARGS).
-        "interface": json.dumps(interface(policy.config.get("task_kwargs"))),
+        "action_units": "m: (x0, y0, a) per leg, legs RF, RH, LF, LH" + (
+            "; then N m/rad, N m s/rad: (Kp, Kv) of the hips, then of the knees" if trained["gains_in_action"] else ""),
+        # How the robot must run it: the agent step [s], the action's legs and gains, the IMU history
+        # (policy.INTERFACE_KWARGS).
+        "interface": json.dumps(trained),
     }
 
 

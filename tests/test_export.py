@@ -167,7 +167,7 @@ def test_evaluate_runs_the_exported_file_as_the_robot_would(shipped_onnx, tmp_pa
     with pytest.raises(FileNotFoundError, match="does not exist"):
         policy_lib.check_policy_spec(str(tmp_path / "missing.onnx"))
     env = suite.load("laelaps", "trot_energy_gains", task_kwargs={"random": 0})
-    with pytest.raises(ValueError, match="this task has 90 and 16"):
+    with pytest.raises(ValueError, match=r"gains_in_action=True \(trained with False\)"):
         policy_lib.make_policy(onnx_path, env)
 
 

@@ -345,7 +345,7 @@ def test_options_only_the_mujoco_backend_runs_are_refused_by_name():
     for kwargs, name in (({"push": 10.0}, "push"), ({"imu_noise": 1.0}, "imu_noise"),
                          ({"privileged_state": True}, "privileged_state"),
                          ({"swing_profile": "speed_matched"}, "swing_profile"), ({"leg_groups": "same"}, "leg_groups"),
-                         ({"gain_upper": [5000, 45, 5000, 180]}, "gain_upper"),
+                         ({"gains_in_action": True}, "gains_in_action"),
                          ({"torque_limit_termination": 0.5}, "torque_limit_termination"),
                          ({"w_action_rate": 1.0}, "w_action_rate")):
         with pytest.raises(ValueError, match=f"{name}=.*MuJoCo backend only"):

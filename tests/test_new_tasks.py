@@ -300,7 +300,9 @@ def test_rough_ground_fall_test_reads_the_local_height():
     ("trot_energy_gains", {"gain_upper": [5000, 200, 5000, 180]}, r"gain_upper=.* at most \[5000.0, 120.0"),
     ("trot_energy_gains", {"gain_upper": [5000, 20, 5000, 180]}, r"gain_upper=.* each above \[600.0, 20.0"),
     ("trot_energy_gains", {"gain_upper": "45"}, r"gain_upper='45' must be 4 numbers"),
-    ("trot_energy", {"gain_upper": [5000, 45, 5000, 180]}, r"gain_upper=.* Trot's action has no gains"),
+    ("trot_energy", {"gain_upper": [5000, 45, 5000, 180]}, r"gain_upper=.* this action has no gains"),
+    ("trot_energy_gains", {"gains_in_action": False}, r"fixes \{'gains_in_action': True\}.*'trot_energy'"),
+    ("trot_energy", {"gains_in_action": "yes"}, r"gains_in_action='yes' must be true or false"),
 ])
 def test_bad_arguments_are_refused_with_the_value_and_the_range(task, kwargs, message):
     with pytest.raises(ValueError, match=message):

@@ -8,6 +8,7 @@ import torch
 from absl import flags
 
 from laelaps_dmc import cli, evaluate, robustness, suite
+from laelaps_dmc.control.legs import ACTUATOR_JOINT_TYPES
 from laelaps_dmc.learning import policy as policy_lib
 
 ACTION_LOW, ACTION_HIGH = [-0.10, -0.58, 0.0] * 4, [0.10, -0.45, 0.10] * 4
@@ -94,7 +95,8 @@ def test_the_onnx_file_tells_the_robot_its_agent_step_and_is_refused_at_another(
     onnx_path = str(tmp_path / "policy.onnx")
     export.export(_policy_file(tmp_path, {"control_timestep": 0.1}), onnx_path)
     meta = policy_lib._onnx_session(onnx_path).get_modelmeta().custom_metadata_map
-    assert json.loads(meta["interface"]) == {"leg_groups": "leg", "phase_gains": False, "control_timestep": 0.1,
+    assert json.loads(meta["interface"]) == {"leg_groups": "leg", "gains_in_action": False, "phase_gains": False,
+                                             "control_timestep": 0.1,
                                              "history": 10, "observation_period": 0.05, "step_progress": False,
                                              "observe_last_action": False}
     assert robustness.policy_task_kwargs(onnx_path) == {"control_timestep": 0.1}
@@ -103,3 +105,56 @@ def test_the_onnx_file_tells_the_robot_its_agent_step_and_is_refused_at_another(
     env = suite.load("laelaps", "trot_energy", task_kwargs={"random": 0, "control_timestep": 0.1})
     act = policy_lib.make_policy(onnx_path, env)
     assert act(env.reset().observation).shape == (12,)
+
+
+def _gains_policy_file(tmp_path):
+    """A random-weight policy.pt of trot_energy_gains: the gait's 12 numbers, then the 4 PV gains."""
+    from laelaps_dmc.control.controller import GAIN_LOWER, GAIN_UPPER
+    torch.manual_seed(0)
+    sizes = [90, 16, 32]
+    layers = [{"weight": torch.randn(o, i) / np.sqrt(i), "bias": torch.zeros(o)} for i, o in zip(sizes[:-1], sizes[1:])]
+    data = policy_lib.policy_data(
+        task_name="trot_energy_gains", obs_dim=90, action_dim=16, observation_keys=[],
+        action_low=ACTION_LOW + list(GAIN_LOWER), action_high=ACTION_HIGH + list(GAIN_UPPER),
+        actor_mlp=policy_lib.build_mlp(layers, "tanh"), hidden_sizes=[16], activation="tanh",
+        config={"task_kwargs": {"action_blend": 0.1}}, step=1)
+    path = tmp_path / "gains.pt"
+    torch.save(data, path)
+    return str(path)
+
+
+def test_a_gains_policy_carries_its_gains_into_every_condition_and_sets_them_there(tmp_path):
+    path = _gains_policy_file(tmp_path)
+    assert policy_lib.interface_kwargs(path) == {"gains_in_action": True}  # the task's name fixes it
+    # The gait tuned with its gains (constant:) brings them too; the one at the default gains brings nothing.
+    assert policy_lib.interface_kwargs("constant:agents/tuned_gait_gains/gait.json") == {"gains_in_action": True}
+    assert policy_lib.interface_kwargs("constant:agents/tuned_gait_gains/phase_gait.json") == {
+        "gains_in_action": True, "phase_gains": True}
+    assert policy_lib.interface_kwargs("constant:agents/tuned_gait/gait.json") == {}
+    with pytest.raises(ValueError, match=r"gains_in_action=False \(trained with True\).*\"gains_in_action\": true"):
+        policy_lib.make_policy(path, suite.load("laelaps", "slope_trot_energy", task_kwargs={"random": 0}))
+    # On a slope with the gains in the action, the policy's gains are the controller's.
+    env = suite.load("laelaps", "slope_trot_energy", task_kwargs={"random": 0, "slope": -8.0,
+                                                                  "gains_in_action": True})
+    act = policy_lib.make_policy(path, env)
+    action = act(env.reset().observation)
+    env.step(action)
+    kp_hip, kv_hip, kp_knee, kv_knee = action[12:]
+    kp, kv = env.task.tick_gains
+    hips = np.array([jt == "hip" for jt in ACTUATOR_JOINT_TYPES])
+    assert kp[hips] == pytest.approx(kp_hip) and kv[hips] == pytest.approx(kv_hip)
+    assert kp[~hips] == pytest.approx(kp_knee) and kv[~hips] == pytest.approx(kv_knee)
+    assert env.task.metrics["step_kp_hip"] == pytest.approx(kp_hip)
+    calls = []
+
+    def fake_evaluate(task, spec, episodes, seed, task_kwargs, *args, **kwargs):
+        calls.append((spec, dict(task_kwargs)))
+        record = {"seed": seed, "success": True, "fallen": False, "cost_of_transport": 1.0, "max_abs_yaw": 0.0}
+        summary = {k: {"mean": float(v), "episodes": 1} for k, v in record.items() if k != "seed"}
+        return {"episodes": [record], "seeds": [seed], "replicates": 1, "perturbation": 0.0, "summary": summary,
+                "ci95": {}}
+
+    specs = [path, "constant:agents/tuned_gait_gains/gait.json", "nominal"]
+    robustness.run_suite(fake_evaluate, specs, ["learned", "constant", "nominal"], list(robustness.CONDITIONS), 1, 100)
+    for spec, kwargs in calls:
+        assert kwargs.get("gains_in_action", False) is (spec != "nominal")

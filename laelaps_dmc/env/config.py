@@ -128,16 +128,21 @@ class TaskConfig:
     """Which legs share one (x0, y0, a) of the action (`controller.LEG_GROUPS`): "leg", eq. (10)'s 12 numbers, one
     triple per leg; "diagonal", one per trot pair (6 numbers); "same", one for all legs (3). A grouped action is
     expanded to eq. (10)'s before the planner (`Trot.validate_action`); on a gains task the 4 gains follow it."""
+    gains_in_action: bool = False
+    """The action also sets the PV gains (the paper's future work): after the gait's numbers, (Kp, Kv) of the hips
+    and of the knees [N m/rad, N m s/rad] within `controller.GAIN_LOWER` / `gain_upper`, 16 numbers with one
+    (x0, y0, a) per leg. The `*_gains` tasks set it; on any other task (a slope, rough ground, the treadmill, the
+    terrain curriculum) it puts the gains into that task's action, so a gains policy runs anywhere the gait does."""
     gain_upper: Optional[Tuple[float, float, float, float]] = None
     """Upper edges of the gains in a gains task's action: (Kp, Kv) of the hips, then of the knees [N m/rad,
     N m s/rad], each above `controller.GAIN_LOWER`'s and at most `controller.GAIN_UPPER`'s (None: the controller's
     box). A physical bound on what the learner may command, e.g. a hip Kv under which the hips never meet their
-    torque limit at liftoff (BUILD_NOTES, "Where the hips hit their limit"). Only the gains tasks take it."""
+    torque limit at liftoff (BUILD_NOTES, "Where the hips hit their limit"). Only with gains_in_action."""
     phase_gains: bool = False
     """On a gains task: the action carries two sets of the four PV gains, the first for a leg in stance (eq. 5),
     the second for a leg in swing (eq. 4), each within the gain box (gain scheduling by the planner's phase; a
     swing's damping multiplies the velocity step at liftoff, where the hips meet their torque limit: BUILD_NOTES,
-    "Where the hips hit their limit"). False: one set in both phases. Only the gains tasks take it."""
+    "Where the hips hit their limit"). False: one set in both phases. Only with gains_in_action."""
     torque_limit_termination: float = 0.0
     """Probability that an agent step in which a motor sat at its torque limit after the first gait cycle ends the
     episode, terminated (discount 0) but not fallen: constraints as terminations (CaT; Chane-Sane et al., "CaT:
@@ -195,6 +200,15 @@ class TaskConfig:
             object.__setattr__(self, "gain_upper", _gain_upper(self.gain_upper))
         if not isinstance(self.phase_gains, bool):
             raise ValueError(f"TaskConfig.phase_gains={self.phase_gains!r} must be true or false")
+        if not isinstance(self.gains_in_action, bool):
+            raise ValueError(f"TaskConfig.gains_in_action={self.gains_in_action!r} must be true or false")
+        if not self.gains_in_action:
+            if self.gain_upper is not None:
+                raise ValueError(f"gain_upper={list(self.gain_upper)} bounds the gains of an action that carries them "
+                                 "(a *_gains task, or gains_in_action true); this action has no gains")
+            if self.phase_gains:
+                raise ValueError("phase_gains=True puts swing-phase gains into an action that carries the gains (a "
+                                 "*_gains task, or gains_in_action true); this action has no gains")
         if isinstance(self.torque_limit_termination, bool) \
                 or not isinstance(self.torque_limit_termination, (int, float)) \
                 or not 0.0 <= self.torque_limit_termination <= 1.0:

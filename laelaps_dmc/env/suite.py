@@ -12,7 +12,8 @@ Tasks of the domain "laelaps" (paper section 4 compares the first four, `BENCHMA
 Beyond the paper's comparison (`EXTRA_TASKS`: the treadmill and these), with trot_energy's observations and
 (but the last two) its reward:
   * trot_energy_gains     - the action also sets the PV gains: (Kp, Kv) of the hips and of the knees, 16 numbers
-                            (the paper's future work; `tasks.GainTrot`);
+                            (the paper's future work; task argument `gains_in_action`, which puts the gains into
+                            any other task's action too);
   * slope_trot_energy     - on an incline of `slope` degrees (default 6, positive uphill), progress and CoT along it
                             (`arenas.Slope`, `tasks.SlopeTrot`);
   * rough_trot_energy     - on a heightfield of bumps up to `amplitude` metres (default 0.03), redrawn every episode
@@ -37,26 +38,29 @@ from laelaps_dmc.env.arenas import Floor, RoughFloor, Slope, Treadmill
 from laelaps_dmc.env.config import TaskConfig
 from laelaps_dmc.env.environment import LaelapsEnvironment
 from laelaps_dmc.env.robot import Laelaps
-from laelaps_dmc.env.tasks import GainTrot, SlopeTrot, Trot
+from laelaps_dmc.env.tasks import SlopeTrot, Trot
 from laelaps_dmc.env.terrain import Terrain, TerrainCurriculum, TerrainTrot
 
 DOMAIN = "laelaps"
 
-#: One task: the reward variant (`laelaps_dmc.env.rewards.REWARDS`), the arena class and the Task class.
-_Entry = collections.namedtuple("_Entry", ("reward", "arena", "task"))
-#: Task name -> (reward, arena class, Task class).
+#: One task: the reward variant (`laelaps_dmc.env.rewards.REWARDS`), the arena class, the Task class, and the task
+#: arguments its name fixes (`task_defaults`).
+_Entry = collections.namedtuple("_Entry", ("reward", "arena", "task", "fixed"), defaults=((),))
+#: The gains tasks' fixed argument: the action carries the PV gains.
+_GAINS = (("gains_in_action", True),)
+#: Task name -> (reward, arena class, Task class, fixed task arguments).
 _TASKS = {
     "trot": _Entry("progress", Floor, Trot),
     "trot_energy": _Entry("energy_total", Floor, Trot),
     "trot_mech_energy": _Entry("energy_mechanical", Floor, Trot),
     "trot_joint_accel": _Entry("joint_accel", Floor, Trot),
     "treadmill_trot_energy": _Entry("energy_total", Treadmill, Trot),
-    "trot_energy_gains": _Entry("energy_total", Floor, GainTrot),
+    "trot_energy_gains": _Entry("energy_total", Floor, Trot, _GAINS),
     "slope_trot_energy": _Entry("energy_total", Slope, SlopeTrot),
     "rough_trot_energy": _Entry("energy_total", RoughFloor, Trot),
     "terrain_trot_energy": _Entry("energy_total", Terrain, TerrainTrot),
     "trot_cot": _Entry("energy_cot", Floor, Trot),
-    "trot_cot_gains": _Entry("energy_cot", Floor, GainTrot),
+    "trot_cot_gains": _Entry("energy_cot", Floor, Trot, _GAINS),
     "terrain_trot_cot": _Entry("energy_cot", Terrain, TerrainTrot),
     "treadmill_trot_cot": _Entry("energy_cot", Treadmill, Trot),
 }
@@ -110,13 +114,25 @@ def _check_names(domain_name: str, task_name: str):
         raise ValueError(f"unknown task {task_name!r} for domain {DOMAIN!r}; valid tasks: {list(_TASKS)}")
 
 
+def task_defaults(task_name: str) -> dict:
+    """The task arguments the name `task_name` fixes (e.g. `gains_in_action` true on trot_energy_gains): a policy
+    trained on it carries them to any other task it runs on (`laelaps_dmc.learning.policy.interface`)."""
+    _check_names(DOMAIN, task_name)
+    return dict(_TASKS[task_name].fixed)
+
+
 def task_config(task_name: str, **task_kwargs) -> TaskConfig:
     """The `TaskConfig` of `task_name` with the task arguments of `task_kwargs` (robot / arena ones excluded)."""
     _check_names(DOMAIN, task_name)
     if "reward" in task_kwargs:
         raise ValueError(f"the reward is fixed by the task name ({task_name!r} uses {_TASKS[task_name][0]!r}); "
                          "choose another task instead")
-    return TaskConfig.from_kwargs(reward=_TASKS[task_name][0], **task_kwargs)
+    fixed = task_defaults(task_name)
+    clash = {k: task_kwargs[k] for k, v in fixed.items() if k in task_kwargs and task_kwargs[k] != v}
+    if clash:
+        raise ValueError(f"{task_name!r} fixes {fixed}; {clash} is another task (without the gains: "
+                         f"{task_name.replace('_gains', '')!r})")
+    return TaskConfig.from_kwargs(reward=_TASKS[task_name][0], **{**task_kwargs, **fixed})
 
 
 def build_task(task_name: str, **task_kwargs) -> Trot:

@@ -35,6 +35,11 @@ from laelaps_dmc.control.energy import EnergyMeter
 from laelaps_dmc.env.robot import ACTUATOR_JOINT_TYPES, Laelaps, quat_to_rpy
 
 
+#: The gains a task with `gains_in_action` reports, in its action's order (`controller.GAIN_NAMES`); defined in the
+#: metric schema.
+GAIN_METRICS = metrics_lib.GAIN_METRICS
+
+
 class Trot(composer.Task):
     """Trot forward to a goal `config.goal_distance` ahead, rewarded by `rewards.REWARDS[config.reward]`.
 
@@ -50,16 +55,11 @@ class Trot(composer.Task):
     def __init__(self, config: Optional[TaskConfig] = None, arena: Optional[TrottingArena] = None,
                  robot: Optional[Laelaps] = None):
         self._config = config if config is not None else TaskConfig()
-        if self._config.gain_upper is not None and not self.gains_in_action:
-            raise ValueError(f"gain_upper={list(self._config.gain_upper)} bounds the gains of a gains task's action "
-                             f"(trot_energy_gains, trot_cot_gains); {type(self).__name__}'s action has no gains")
-        if self._config.phase_gains and not self.gains_in_action:
-            raise ValueError(f"phase_gains=True puts swing-phase gains into a gains task's action (trot_energy_gains, "
-                             f"trot_cot_gains); {type(self).__name__}'s action has no gains")
         self._reward_fn = rewards.get(self._config.reward)
         channels = rewards.channels(self._config.reward, self._config.weights)
+        gains = GAIN_METRICS if self._config.gains_in_action else ()
         self._metric_keys = metrics_lib.task_metric_keys(channels) + tuple(
-            m.name for m in self.extra_metrics)
+            m.name for m in self.extra_metrics + gains)
         self._arena = arena if arena is not None else Floor()
         self._robot = robot if robot is not None else Laelaps()
         self._arena.add_free_entity(self._robot)
@@ -186,24 +186,46 @@ class Trot(composer.Task):
 
     @property
     def full_nominal_action(self) -> np.ndarray:
-        """The nominal action with one (x0, y0, a) per leg: `controller.NOMINAL_LEG_ACTION` [m] on every leg."""
-        return np.tile(NOMINAL_LEG_ACTION, 4)
+        """The nominal action with one (x0, y0, a) per leg: `controller.NOMINAL_LEG_ACTION` [m] on every leg; with
+        `gains_in_action` the configured gains (`config.kp`, `config.kv`) follow, clipped to their box (twice with
+        `phase_gains`)."""
+        gait = np.tile(NOMINAL_LEG_ACTION, 4)
+        if not self.gains_in_action:
+            return gait
+        (kp_hip, kp_knee), (kv_hip, kv_knee) = self._config.kp, self._config.kv
+        gains = np.clip([kp_hip, kv_hip, kp_knee, kv_knee], GAIN_LOWER, self.gain_upper)
+        return np.concatenate([gait, gains] + ([gains] if self._config.phase_gains else []))
 
     @property
     def action_layout(self):
         """(lower, upper, names) of the agent's action: one (x0, y0, a) per leg group (`config.leg_groups`; eq. 10's
-        12 numbers by default)."""
-        return group_layout(self._groups)
+        12 numbers by default); with `gains_in_action` the 4 gains follow within `controller.GAIN_LOWER` and
+        `gain_upper` (and with `phase_gains` the swing phase's 4)."""
+        lower, upper, names = group_layout(self._groups)
+        if not self.gains_in_action:
+            return lower, upper, names
+        sets = 2 if self._config.phase_gains else 1
+        return (np.concatenate([lower] + [GAIN_LOWER] * sets), np.concatenate([upper] + [self.gain_upper] * sets),
+                names + GAIN_NAMES + (SWING_GAIN_NAMES if sets == 2 else ()))
+
+    @property
+    def gains_in_action(self) -> bool:
+        """Whether the action carries the PV gains (`config.gains_in_action`; the `*_gains` tasks)."""
+        return self._config.gains_in_action
+
+    @property
+    def gain_upper(self) -> np.ndarray:
+        """The action's gains' upper edges: `config.gain_upper`, or `controller.GAIN_UPPER` without it."""
+        return GAIN_UPPER if self._config.gain_upper is None else np.asarray(self._config.gain_upper)
 
     @property
     def metrics(self):
         """Read-only mapping of the episode's and the last agent step's numbers (`laelaps_dmc.env.metrics`)."""
         return self._metrics
 
-    #: Task-specific metrics beyond the schema (`metrics_lib.Metric`s), after the reward channels in `metrics`.
+    #: Task-specific metrics beyond the schema (`metrics_lib.Metric`s), after the reward channels in `metrics`;
+    #: with `gains_in_action`, `GAIN_METRICS` follow them.
     extra_metrics = ()
-    #: Whether the action carries the PV gains (`GainTrot`): only then does `config.gain_upper` apply.
-    gains_in_action = False
 
     @property
     def last_action(self) -> np.ndarray:
@@ -303,6 +325,10 @@ class Trot(composer.Task):
         self._arena.initialize_ground(physics, random_state)  # this episode's terrain, before the robot stands on it
         if self._config.randomization.enabled:  # off: no draw, so the random sequence is the unrandomised one
             self._randomize(physics, random_state)
+        if self.gains_in_action:  # each episode starts at the configured gains, whatever the last one's action set
+            (kp_hip, kp_knee), (kv_hip, kv_knee) = self._config.kp, self._config.kv
+            self._commanded = np.array([kp_hip, kv_hip, kp_knee, kv_knee])
+            self._set_gains(self._config.kp, self._config.kv)
         physics.bind(self._home_joints).qpos = self._home_qpos
         height = self._arena.ground_height(0.0, 0.0) + scene.home_height()
         noise = self._config.init_yaw_noise
@@ -351,8 +377,12 @@ class Trot(composer.Task):
         return m
 
     def _extra_metric_values(self, physics, step: Optional[rewards.StepRecord]) -> dict:
-        """Values of `extra_metrics`: after a reset (`step` None) and after every agent step."""
-        return {}
+        """Values of `extra_metrics` (a subclass adds its own to these): after a reset (`step` None) and after every
+        agent step. With `gains_in_action`, `GAIN_METRICS`: the commanded gains (the stance set with `phase_gains`;
+        domain randomisation, when on, scales them per actuator)."""
+        if not self.gains_in_action:
+            return {}
+        return {m.name: float(g) for m, g in zip(GAIN_METRICS, self._commanded)}
 
     def _position(self, physics):
         """Trunk (progress, lateral) [m] relative to the ground surface (`TrottingArena.track_position`: x plus a
@@ -361,7 +391,7 @@ class Trot(composer.Task):
 
     def validate_action(self, action) -> np.ndarray:
         """Checks shape and finiteness, clips to the action bounds, and expands a grouped gait to eq. (10)'s one
-        (x0, y0, a) per leg (what follows the gait, e.g. `GainTrot`'s gains, is kept)."""
+        (x0, y0, a) per leg (what follows the gait, e.g. the gains of `gains_in_action`, is kept)."""
         action = validate_action(action, *self.action_layout)
         n = 3 * len(self._groups)
         return np.concatenate([expand_groups(action[:n], self._groups), action[n:]])
@@ -396,7 +426,18 @@ class Trot(composer.Task):
         return float(np.sum(((agent_action - previous) / (upper - lower)) ** 2))
 
     def _apply_action_gains(self) -> None:
-        """Sets the PV gains the step's action carries before it is planned (none here; see `GainTrot`)."""
+        """With `gains_in_action`: sets the PV gains the step's action carries, before it is planned. They act from
+        the step's first control tick to its last (or take over along `config.action_blend`, with the toe targets);
+        with `phase_gains` the first set acts on a leg in stance (eq. 5), the second on a leg in swing (eq. 4)."""
+        if not self.gains_in_action:
+            return
+        self._commanded = self._action[12:16].copy()
+        kp_hip, kv_hip, kp_knee, kv_knee = self._commanded
+        if self._config.phase_gains:
+            skp_hip, skv_hip, skp_knee, skv_knee = self._action[16:20]
+            self._set_gains((kp_hip, kp_knee), (kv_hip, kv_knee), (skp_hip, skp_knee), (skv_hip, skv_knee))
+        else:
+            self._set_gains((kp_hip, kp_knee), (kv_hip, kv_knee))
 
     def control_tick(self, physics):
         """One 500 Hz tick: the arena's tick hook, then the PV torque, held for the tick and sampled by the meter."""
@@ -507,68 +548,6 @@ class Trot(composer.Task):
         return self._failed or self._reached_goal or self._limit_ended
 
 
-#: The gains `GainTrot` reports, in its action's order (`controller.GAIN_NAMES`); defined in the metric schema.
-GAIN_METRICS = metrics_lib.GAIN_METRICS
-
-
-class GainTrot(Trot):
-    """`Trot` whose action also sets the PV gains (the paper's future work): eq. (10)'s 12 numbers (or one triple
-    per leg group, `config.leg_groups`), then (Kp, Kv) of the hips and (Kp, Kv) of the knees, within
-    `controller.GAIN_ACTION_LOWER` / `_UPPER` (16 numbers with one triple per leg).
-
-    The gains act from the step's first control tick to its last (or take over along `config.action_blend`,
-    with the step's toe targets); each episode starts with `config.kp`, `config.kv`
-    (the metrics after a reset report them). The gains in use are the metrics `GAIN_METRICS`. With
-    `config.phase_gains` four more follow (`SWING_GAIN_NAMES`): the first four then act on a leg in stance, these on
-    a leg in swing (20 numbers with one triple per leg); `GAIN_METRICS` report the stance set.
-    """
-
-    extra_metrics = GAIN_METRICS
-    gains_in_action = True
-
-    @property
-    def gain_upper(self) -> np.ndarray:
-        """The gains' upper edges: `config.gain_upper`, or `controller.GAIN_UPPER` without it."""
-        return GAIN_UPPER if self._config.gain_upper is None else np.asarray(self._config.gain_upper)
-
-    @property
-    def action_layout(self):
-        """The gait's layout (`Trot.action_layout`), then the 4 gains within `controller.GAIN_LOWER` and
-        `gain_upper`."""
-        lower, upper, names = super().action_layout
-        if self._config.phase_gains:
-            return (np.concatenate([lower, GAIN_LOWER, GAIN_LOWER]),
-                    np.concatenate([upper, self.gain_upper, self.gain_upper]), names + GAIN_NAMES + SWING_GAIN_NAMES)
-        return np.concatenate([lower, GAIN_LOWER]), np.concatenate([upper, self.gain_upper]), names + GAIN_NAMES
-
-    @property
-    def full_nominal_action(self) -> np.ndarray:
-        """The nominal gait with the task's configured gains (`config.kp`, `config.kv`), clipped to the bounds."""
-        (kp_hip, kp_knee), (kv_hip, kv_knee) = self._config.kp, self._config.kv
-        gains = np.clip([kp_hip, kv_hip, kp_knee, kv_knee], GAIN_LOWER, self.gain_upper)
-        return np.concatenate([super().full_nominal_action, gains] + ([gains] if self._config.phase_gains else []))
-
-    def initialize_episode(self, physics, random_state):
-        (kp_hip, kp_knee), (kv_hip, kv_knee) = self._config.kp, self._config.kv
-        self._commanded = np.array([kp_hip, kv_hip, kp_knee, kv_knee])
-        super().initialize_episode(physics, random_state)
-        self._set_gains(self._config.kp, self._config.kv)  # the last episode's action set other gains
-
-    def _apply_action_gains(self) -> None:
-        self._commanded = self._action[12:16].copy()
-        kp_hip, kv_hip, kp_knee, kv_knee = self._commanded
-        if self._config.phase_gains:
-            skp_hip, skv_hip, skp_knee, skv_knee = self._action[16:20]
-            self._set_gains((kp_hip, kp_knee), (kv_hip, kv_knee), (skp_hip, skp_knee), (skv_hip, skv_knee))
-        else:
-            self._set_gains((kp_hip, kp_knee), (kv_hip, kv_knee))
-
-    def _extra_metric_values(self, physics, step):
-        """The commanded gains (the stance set with `phase_gains`; domain randomisation, when on, scales them per
-        actuator)."""
-        return {m.name: float(g) for m, g in zip(GAIN_METRICS, self._commanded)}
-
-
 #: What `SlopeTrot` adds (defined in the metric schema): the climb's potential energy, and the CoT without it.
 SLOPE_METRICS = metrics_lib.SLOPE_METRICS
 
@@ -589,15 +568,17 @@ class SlopeTrot(Trot):
         (h: the home trunk height), clipped to the eq. (10) bounds: the trunk's weight then falls where it falls on
         level ground relative to the feet. Without the shift the level nominal tips over forward within 3-6 s at
         -5 to -7 deg (BUILD_NOTES.md, "Beyond the paper")."""
-        action = super().full_nominal_action.reshape(4, 3)
-        action[:, 0] -= scene.home_height() * np.tan(self._arena.inclination)
-        return np.clip(action.ravel(), ACTION_LOWER, ACTION_UPPER)
+        action = super().full_nominal_action  # (with gains_in_action the gains follow the gait, unshifted)
+        gait = action[:12].reshape(4, 3)
+        gait[:, 0] -= scene.home_height() * np.tan(self._arena.inclination)
+        return np.concatenate([np.clip(gait.ravel(), ACTION_LOWER, ACTION_UPPER), action[12:]])
 
     def _extra_metric_values(self, physics, step):
+        out = super()._extra_metric_values(physics, step)
         if step is None:
-            return {"height_gain": 0.0, "cost_of_transport_net": metrics_lib.COT_UNDEFINED}
+            return {**out, "height_gain": 0.0, "cost_of_transport_net": metrics_lib.COT_UNDEFINED}
         gain = float(physics.bind(self._robot.trunk).xpos[2]) - self._z_start
         stored = self._mass * energy_lib.GRAVITY * gain  # m g dh [J]
-        return {"height_gain": gain,
+        return {**out, "height_gain": gain,
                 "cost_of_transport_net": energy_lib.cost_of_transport(self._meter.episode_total - stored,
                                                                       self._mass, step.dx_ep)}

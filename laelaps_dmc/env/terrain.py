@@ -204,5 +204,5 @@ class TerrainTrot(Trot):
 
     def _extra_metric_values(self, physics, step):
         cond = self._condition
-        return {"terrain_level": self._level, "terrain_slope": cond.slope if cond else 0.0,
+        return {**super()._extra_metric_values(physics, step), "terrain_level": self._level, "terrain_slope": cond.slope if cond else 0.0,
                 "terrain_amplitude": cond.amplitude if cond else 0.0, "terrain_push": cond.push if cond else 0.0}

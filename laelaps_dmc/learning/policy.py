@@ -263,29 +263,34 @@ def make_policy(spec, env, seed: Optional[int] = None) -> PolicyFn:
 
 
 #: Task arguments that fix how a policy meets its task rather than the world it acts in: the action's layout
-#: (`leg_groups`, and `phase_gains` on a gains task), the agent step (`control_timestep`) and the observation
-#: (eq. 11's `history` of frames every `observation_period`, the optional `step_progress` and `observe_last_action`).
-#: A policy trained with one value acts wrongly under another, silently where the sizes still match (an agent step
-#: of 0.1 s run at 0.5 s), so it runs only where its training task's values hold.
-INTERFACE_KWARGS = ("leg_groups", "phase_gains", "control_timestep", "history", "observation_period",
-                    "step_progress", "observe_last_action")
+#: (`leg_groups`, `gains_in_action`, and `phase_gains` with the gains), the agent step (`control_timestep`) and the
+#: observation (eq. 11's `history` of frames every `observation_period`, the optional `step_progress` and
+#: `observe_last_action`). A policy trained with one value acts wrongly under another, silently where the sizes
+#: still match (an agent step of 0.1 s run at 0.5 s), so it runs only where its training task's values hold.
+INTERFACE_KWARGS = ("leg_groups", "gains_in_action", "phase_gains", "control_timestep", "history",
+                    "observation_period", "step_progress", "observe_last_action")
+#: The `INTERFACE_KWARGS` that shape the action: what a constant gait brings to a task (it has no observation).
+ACTION_INTERFACE_KWARGS = ("leg_groups", "gains_in_action", "phase_gains")
 
 
-def interface(trained_task_kwargs: Optional[Mapping]) -> Dict:
-    """Every `INTERFACE_KWARGS` value of a training run with task arguments `trained_task_kwargs` (`TaskConfig`'s
+def interface(trained_task_kwargs: Optional[Mapping], task_name: Optional[str] = None) -> Dict:
+    """Every `INTERFACE_KWARGS` value of a training run on `task_name` with task arguments `trained_task_kwargs`
+    (the ones the task's name fixes, `suite.task_defaults`, e.g. the gains of trot_energy_gains; else `TaskConfig`'s
     default where it gave none): what `export` writes into an ONNX file for the robot."""
+    from laelaps_dmc.env import suite
     from laelaps_dmc.env.config import TaskConfig
-    default, given = TaskConfig(), dict(trained_task_kwargs or {})
+    fixed = suite.task_defaults(task_name) if task_name in suite.TASKS_BY_DOMAIN[suite.DOMAIN] else {}
+    default, given = TaskConfig(), {**dict(trained_task_kwargs or {}), **fixed}
     return {k: given.get(k, getattr(default, k)) for k in INTERFACE_KWARGS}
 
 
 def _trained_interface(spec) -> Optional[Dict]:
     """`interface` of the policy `spec` (a `Policy`, a policy.pt, or an .onnx that `export` wrote); None for the
     constant and named policies and for an .onnx exported before the file recorded it."""
-    if isinstance(spec, Policy):
-        return interface(spec.config.get("task_kwargs"))
     if is_policy_file(spec):
-        return interface(load_policy(spec).config.get("task_kwargs"))
+        spec = load_policy(spec)
+    if isinstance(spec, Policy):
+        return interface(spec.config.get("task_kwargs"), spec.task_name)
     if isinstance(spec, (str, os.PathLike)) and os.fspath(spec).endswith(ONNX_SUFFIX):
         text = _onnx_session(os.fspath(spec)).get_modelmeta().custom_metadata_map.get("interface")
         return {k: v for k, v in json.loads(text).items() if k in INTERFACE_KWARGS} if text else None
@@ -294,10 +299,31 @@ def _trained_interface(spec) -> Optional[Dict]:
 
 def interface_kwargs(spec) -> Dict:
     """The `INTERFACE_KWARGS` the policy `spec` was trained with where they differ from `TaskConfig`'s defaults: the
-    task arguments it needs to act as trained. {} for the constant and named policies."""
+    task arguments it needs to act as trained. For a `constant:PATH.json` gait the `ACTION_INTERFACE_KWARGS` of the
+    task it was tuned on (the file's "task" and tune_gait's "search" "task_kwargs"), e.g. the gains of a gait tuned
+    on trot_energy_gains; {} for the named policies and a file that records no task."""
     from laelaps_dmc.env.config import TaskConfig
     default = TaskConfig()
-    return {k: v for k, v in (_trained_interface(spec) or {}).items() if not _same(v, getattr(default, k))}
+    trained = _trained_interface(spec)
+    if trained is None and isinstance(spec, str) and spec.startswith(CONSTANT_PREFIX):
+        trained = {k: v for k, v in _constant_interface(spec[len(CONSTANT_PREFIX):]).items()
+                   if k in ACTION_INTERFACE_KWARGS}
+    return {k: v for k, v in (trained or {}).items() if not _same(v, getattr(default, k))}
+
+
+def _constant_interface(path) -> Dict:
+    """`interface` of the task a constant gait JSON records (its "task", tune_gait's "search" "task_kwargs"); {} when
+    it records none or cannot be read (`constant_policy` reports a bad file)."""
+    try:
+        with open(path) as f:
+            data = json.load(f)
+    except (OSError, ValueError):
+        return {}
+    if not isinstance(data, dict) or not isinstance(data.get("task"), str):
+        return {}
+    search = data.get("search") if isinstance(data.get("search"), dict) else {}
+    kwargs = search.get("task_kwargs") if isinstance(search.get("task_kwargs"), dict) else {}
+    return interface(kwargs, data["task"])
 
 
 def check_interface(spec, config, label: str) -> None:

@@ -159,9 +159,9 @@ def task_params(task_name: str, task_kwargs: Optional[Dict[str, Any]] = None, mo
     if config.leg_groups != "leg":
         raise ValueError(f"the MJX backend takes eq. (10)'s action, one (x0, y0, a) per leg, not "
                          f"leg_groups={config.leg_groups!r} (MuJoCo backend only)")
-    if config.gain_upper is not None:
-        raise ValueError(f"gain_upper={list(config.gain_upper)} bounds a gains task's action, and the MJX backend "
-                         "runs the paper's tasks, whose action has no gains (MuJoCo backend only)")
+    if config.gains_in_action:  # (gain_upper and phase_gains need it: TaskConfig)
+        raise ValueError("gains_in_action=True puts the PV gains into the action, and the MJX backend runs the "
+                         "paper's tasks, whose action has no gains (MuJoCo backend only)")
     if config.gait.swing_profile != "ellipse":
         raise ValueError(f"the MJX backend runs eq. (4)'s swing, not swing_profile={config.gait.swing_profile!r} "
                          "(MuJoCo backend only)")
