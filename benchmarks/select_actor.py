@@ -12,8 +12,9 @@ seeds: the highest worst-condition goal rate, then the highest mean goal rate, t
 selection.json (every candidate's summary and per-condition goal rates) and selection.md to --output_dir, and the
 chosen actor as selected_policy.pt into the run (`terrain_report.py --policy_file selected_policy.pt` benchmarks
 and ships it) and --output_dir; its numbers on the test episodes are then `python -m laelaps_dmc.evaluate --suite robustness --policy .../selected_policy.pt`.
-Cost: the benchmark's 10 episodes x 12 conditions took 8-10 min per policy on one core (2026-12-25), so one
-candidate at 5 episodes is about half that.
+Cost (2026-12-25, one core): 7 candidates at 5 episodes took 10 min (seed 1 of the first recipe, episodes of
+1-2 s each); the benchmark's 10 episodes x 12 conditions on the chosen one, 3-4 min (8-10 min when the core was
+shared with training).
 """
 
 from __future__ import annotations
