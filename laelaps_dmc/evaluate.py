@@ -415,12 +415,14 @@ def check_flags(f) -> tuple:
               f"random, {policy_lib.CONSTANT_PREFIX}PATH.json or a policy.pt path")
     task_kwargs = cli.json_dict("task_kwargs", f.task_kwargs)
     env = suite.load("laelaps", f.task, task_kwargs=task_kwargs)  # builds the task: bad task_kwargs fail here
-    spec = env.action_spec()
     for s in specs:
         try:
-            policy_lib.check_policy_spec(s, spec.minimum, spec.maximum)
             # --task's arguments must fit a policy.pt's agent step, action and observation; the suite's conditions
-            # take them from the policy (robustness.policy_task_kwargs).
+            # take them from the policy (robustness.policy_task_kwargs), so its bounds are those of its own layout
+            # (a gains policy's or gait's 16 numbers).
+            own = policy_lib.interface_kwargs(s) if f.suite is not None else {}
+            spec = (suite.load("laelaps", f.task, task_kwargs={**task_kwargs, **own}) if own else env).action_spec()
+            policy_lib.check_policy_spec(s, spec.minimum, spec.maximum)
             if f.suite is None:
                 policy_lib.check_interface(s, env.task.config, s)
         except (ValueError, FileNotFoundError) as e:

@@ -158,3 +158,17 @@ def test_a_gains_policy_carries_its_gains_into_every_condition_and_sets_them_the
     robustness.run_suite(fake_evaluate, specs, ["learned", "constant", "nominal"], list(robustness.CONDITIONS), 1, 100)
     for spec, kwargs in calls:
         assert kwargs.get("gains_in_action", False) is (spec != "nominal")
+
+
+def test_the_suite_takes_gains_policies_whose_action_the_default_task_does_not(tmp_path):
+    path = _gains_policy_file(tmp_path)
+    specs = f"nominal,{path},constant:agents/tuned_gait_gains/gait.json"
+    fv = flags.FlagValues()
+    evaluate.define_flags(fv)
+    fv(["evaluate", "--suite", "robustness", "--policy", specs, "--task_kwargs", '{"action_blend": 0.1}'])
+    assert evaluate.check_flags(fv)[0] == specs.split(",")  # each checked against its own layout's bounds
+    fv = flags.FlagValues()
+    evaluate.define_flags(fv)
+    fv(["evaluate", "--policy", "constant:agents/tuned_gait_gains/gait.json"])  # trot_energy: 12 numbers
+    with pytest.raises(cli.FlagError, match=r"--policy entry 'constant:.*shape \(16,\); expected \(12,\)"):
+        evaluate.check_flags(fv)
