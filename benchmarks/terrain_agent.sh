@@ -11,7 +11,11 @@
 # hardest conditions; training/build.TERRAIN_EVALUATION) keeping the best-return actor. Seeds run one after
 # another; a killed run resumes from its checkpoint when the script is started again with the same DIR, at its
 # stored curriculum level (a finished run's resume ends at once). Measured: 35790 steps in 71 min on one core while the
-# other trained too (8.4 agent steps/s), so 60000 steps ~2 h per seed.
+# other trained too (8.4 agent steps/s), so 60000 steps ~2 h per seed; 120000 steps took 11 791 s of training (seed
+# 1, 2026-12-25, mostly beside another run). Recipes run since (docs/results.md, "Off flat ground"):
+#   STEPS=120000 TREADMILL_SHARE=0.2 TRAIN_ARGS="--keep_eval_actors"               a fifth of the episodes on the treadmill
+#   KWARGS='{"privileged_state": true, "imu_noise": 1.0, "gains_in_action": true, "action_blend": 0.1}'
+#                                       the PV gains in the action, started at agents/tuned_gait_gains/gait.json
 set -uo pipefail
 DIR=${1:?usage: bash benchmarks/terrain_agent.sh DIR  (outside the work tree)}
 STEPS=${STEPS:-60000}
