@@ -28,7 +28,10 @@
 # tune_gait search with phase_gains) and adds _phase to the name. PRIOR_BOX=0.1 makes the learner a bounded residual
 # on the prior: its action box is the prior +- 0.1 of each entry's range (--prior_box), and adds _box0.1 to the
 # name. ACTOR_LR=3e-5 gives the actor its own, slower learning rate (--actor_lr; the critics keep 3e-4) and adds
-# _alr3e-5 to the name. DRY_RUN=1 prints the sweep directory, task arguments and run arguments and stops.
+# _alr3e-5 to the name. TARGET_ENTROPY=-60 sets SAC's entropy target (--target_entropy; default -dim(action), -20 with
+# PHASE=1; -3 per dimension as the from_scratch preset's, so a near-deterministic actor may stay where the prior sits
+# on an edge of the box, BUILD_NOTES "From scratch: the entropy target keeps SAC off the efficient corner") and adds
+# _te-60 to the name. DRY_RUN=1 prints the sweep directory, task arguments and run arguments and stops.
 # Resumable: run it again with the same DIR and settings. It outlives a machine through its snapshot
 # (`bash benchmarks/campaign_snapshot.sh DIR`, committed as trials finish, in benchmarks/results/campaign/<sweep>): on
 # a new machine, with no sweep in DIR yet, the snapshot's settings and evaluated trials are copied in first.
@@ -64,6 +67,10 @@ fi
 if [ "${ACTOR_LR:-0}" != "0" ]; then
   YAW_RUN="$YAW_RUN, \"actor_lr\": $ACTOR_LR"
   PRIOR_TAG="${PRIOR_TAG}_alr$ACTOR_LR"
+fi
+if [ "${TARGET_ENTROPY:-0}" != "0" ]; then
+  YAW_RUN="$YAW_RUN, \"target_entropy\": $TARGET_ENTROPY"
+  PRIOR_TAG="${PRIOR_TAG}_te$TARGET_ENTROPY"
 fi
 RUN="{\"eval_every\": 1000, \"eval_episodes\": 5, \"keep_best\": \"cost_of_transport\", \"prior_weight\": 0.4, \"action_prior\": \"$PRIOR\"$YAW_RUN}"
 export MUJOCO_GL=${MUJOCO_GL:-egl}
