@@ -192,9 +192,14 @@ class Trot(composer.Task):
         gait = np.tile(NOMINAL_LEG_ACTION, 4)
         if not self.gains_in_action:
             return gait
-        (kp_hip, kp_knee), (kv_hip, kv_knee) = self._config.kp, self._config.kv
-        gains = np.clip([kp_hip, kv_hip, kp_knee, kv_knee], GAIN_LOWER, self.gain_upper)
+        gains = np.clip(self._configured_gains, GAIN_LOWER, self.gain_upper)
         return np.concatenate([gait, gains] + ([gains] if self._config.phase_gains else []))
+
+    @property
+    def _configured_gains(self) -> np.ndarray:
+        """`config.kp`, `config.kv` in the action's order (`controller.GAIN_NAMES`): hip Kp, hip Kv, knee Kp, knee Kv."""
+        (kp_hip, kp_knee), (kv_hip, kv_knee) = self._config.kp, self._config.kv
+        return np.array([kp_hip, kv_hip, kp_knee, kv_knee], dtype=np.float64)
 
     @property
     def action_layout(self):
@@ -326,8 +331,7 @@ class Trot(composer.Task):
         if self._config.randomization.enabled:  # off: no draw, so the random sequence is the unrandomised one
             self._randomize(physics, random_state)
         if self.gains_in_action:  # each episode starts at the configured gains, whatever the last one's action set
-            (kp_hip, kp_knee), (kv_hip, kv_knee) = self._config.kp, self._config.kv
-            self._commanded = np.array([kp_hip, kv_hip, kp_knee, kv_knee])
+            self._commanded = self._configured_gains
             self._set_gains(self._config.kp, self._config.kv)
         physics.bind(self._home_joints).qpos = self._home_qpos
         height = self._arena.ground_height(0.0, 0.0) + scene.home_height()
