@@ -31,7 +31,8 @@
 # _alr3e-5 to the name. TARGET_ENTROPY=-60 sets SAC's entropy target (--target_entropy; default -dim(action), -20 with
 # PHASE=1; -3 per dimension as the from_scratch preset's, so a near-deterministic actor may stay where the prior sits
 # on an edge of the box, BUILD_NOTES "From scratch: the entropy target keeps SAC off the efficient corner") and adds
-# _te-60 to the name. DRY_RUN=1 prints the sweep directory, task arguments and run arguments and stops.
+# _te-60 to the name. CRITIC=layernorm puts LayerNorm into the critics (--algo droq, dropout 0, one update per step)
+# and adds _ln to the name. PRIOR_WEIGHT=2 sets the TD3+BC term's weight (default 0.4) and adds _pw2. DRY_RUN=1 prints the sweep directory, task arguments and run arguments and stops.
 # Resumable: run it again with the same DIR and settings. It outlives a machine through its snapshot
 # (`bash benchmarks/campaign_snapshot.sh DIR`, committed as trials finish, in benchmarks/results/campaign/<sweep>): on
 # a new machine, with no sweep in DIR yet, the snapshot's settings and evaluated trials are copied in first.
@@ -72,7 +73,20 @@ if [ "${TARGET_ENTROPY:-0}" != "0" ]; then
   YAW_RUN="$YAW_RUN, \"target_entropy\": $TARGET_ENTROPY"
   PRIOR_TAG="${PRIOR_TAG}_te$TARGET_ENTROPY"
 fi
-RUN="{\"eval_every\": 1000, \"eval_episodes\": 5, \"keep_best\": \"cost_of_transport\", \"prior_weight\": 0.4, \"action_prior\": \"$PRIOR\"$YAW_RUN}"
+ALGO_FLAG=()
+if [ "${CRITIC:-}" = "layernorm" ]; then
+  # DroQ's critic layout (LayerNorm after each hidden Linear) with its dropout off and one update per agent step:
+  # SAC's own update, only the critics normalised (the layer normalisation that keeps Q from growing without bound
+  # off the data, Ball et al. 2023, RLPD), the lever left after the critic diverged in the box passes.
+  ALGO_FLAG=(--algo droq)
+  YAW_RUN="$YAW_RUN, \"dropout\": 0.0, \"utd_ratio\": 1.0"
+  PRIOR_TAG="${PRIOR_TAG}_ln"
+elif [ -n "${CRITIC:-}" ]; then
+  echo "CRITIC=$CRITIC: not a critic layout; allowed: layernorm (or unset: SAC's plain MLP critics)" >&2; exit 2
+fi
+PRIOR_WEIGHT=${PRIOR_WEIGHT:-0.4}
+[ "$PRIOR_WEIGHT" != "0.4" ] && PRIOR_TAG="${PRIOR_TAG}_pw$PRIOR_WEIGHT"
+RUN="{\"eval_every\": 1000, \"eval_episodes\": 5, \"keep_best\": \"cost_of_transport\", \"prior_weight\": $PRIOR_WEIGHT, \"action_prior\": \"$PRIOR\"$YAW_RUN}"
 export MUJOCO_GL=${MUJOCO_GL:-egl}
 W_TORQUE=${W_TORQUE:-0}
 KW=()
@@ -99,5 +113,5 @@ if [ -f "$D/sweep.json" ]; then
   python -m laelaps_dmc.sweep --logdir "$D" --resume
 else
   python -m laelaps_dmc.sweep --logdir "$D" --tasks "$TASK" --seeds "$SEEDS" --task_kwargs "$TASK_KWARGS" \
-      --preset sample_efficient --total_steps "$STEPS" --run_kwargs "$RUN" --final_policy best
+      --preset sample_efficient ${ALGO_FLAG[@]+"${ALGO_FLAG[@]}"} --total_steps "$STEPS" --run_kwargs "$RUN" --final_policy best
 fi

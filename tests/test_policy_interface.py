@@ -96,7 +96,7 @@ def test_the_onnx_file_tells_the_robot_its_agent_step_and_is_refused_at_another(
     export.export(_policy_file(tmp_path, {"control_timestep": 0.1}), onnx_path)
     meta = policy_lib._onnx_session(onnx_path).get_modelmeta().custom_metadata_map
     assert json.loads(meta["interface"]) == {"leg_groups": "leg", "gains_in_action": False, "phase_gains": False,
-                                             "control_timestep": 0.1,
+                                             "control_timestep": 0.1, "action_blend": 0.0,
                                              "history": 10, "observation_period": 0.05, "step_progress": False,
                                              "observe_last_action": False}
     assert robustness.policy_task_kwargs(onnx_path) == {"control_timestep": 0.1}
@@ -125,7 +125,8 @@ def _gains_policy_file(tmp_path):
 
 def test_a_gains_policy_carries_its_gains_into_every_condition_and_sets_them_there(tmp_path):
     path = _gains_policy_file(tmp_path)
-    assert policy_lib.interface_kwargs(path) == {"gains_in_action": True}  # the task's name fixes it
+    # The task's name fixes the gains; the ramp between its actions is its training run's.
+    assert policy_lib.interface_kwargs(path) == {"gains_in_action": True, "action_blend": 0.1}
     # The gait tuned with its gains (constant:) brings them too; the one at the default gains brings nothing.
     assert policy_lib.interface_kwargs("constant:agents/tuned_gait_gains/gait.json") == {"gains_in_action": True}
     assert policy_lib.interface_kwargs("constant:agents/tuned_gait_gains/phase_gait.json") == {
@@ -133,9 +134,12 @@ def test_a_gains_policy_carries_its_gains_into_every_condition_and_sets_them_the
     assert policy_lib.interface_kwargs("constant:agents/tuned_gait/gait.json") == {}
     with pytest.raises(ValueError, match=r"gains_in_action=False \(trained with True\).*\"gains_in_action\": true"):
         policy_lib.make_policy(path, suite.load("laelaps", "slope_trot_energy", task_kwargs={"random": 0}))
+    with pytest.raises(ValueError, match=r"action_blend=0\.0 \(trained with 0\.1\); .*\{\"action_blend\": 0\.1\}"):
+        policy_lib.make_policy(path, suite.load("laelaps", "slope_trot_energy",
+                                                task_kwargs={"random": 0, "gains_in_action": True}))
     # On a slope with the gains in the action, the policy's gains are the controller's.
     env = suite.load("laelaps", "slope_trot_energy", task_kwargs={"random": 0, "slope": -8.0,
-                                                                  "gains_in_action": True})
+                                                                  "gains_in_action": True, "action_blend": 0.1})
     act = policy_lib.make_policy(path, env)
     action = act(env.reset().observation)
     env.step(action)
@@ -158,6 +162,8 @@ def test_a_gains_policy_carries_its_gains_into_every_condition_and_sets_them_the
     robustness.run_suite(fake_evaluate, specs, ["learned", "constant", "nominal"], list(robustness.CONDITIONS), 1, 100)
     for spec, kwargs in calls:
         assert kwargs.get("gains_in_action", False) is (spec != "nominal")
+        # The learned policy brings the ramp it was trained with; a constant acts the same with or without one.
+        assert kwargs.get("action_blend", 0.0) == (0.1 if spec == path else 0.0)
 
 
 def test_the_suite_takes_gains_policies_whose_action_the_default_task_does_not(tmp_path):
@@ -165,7 +171,7 @@ def test_the_suite_takes_gains_policies_whose_action_the_default_task_does_not(t
     specs = f"nominal,{path},constant:agents/tuned_gait_gains/gait.json"
     fv = flags.FlagValues()
     evaluate.define_flags(fv)
-    fv(["evaluate", "--suite", "robustness", "--policy", specs, "--task_kwargs", '{"action_blend": 0.1}'])
+    fv(["evaluate", "--suite", "robustness", "--policy", specs])
     assert evaluate.check_flags(fv)[0] == specs.split(",")  # each checked against its own layout's bounds
     fv = flags.FlagValues()
     evaluate.define_flags(fv)

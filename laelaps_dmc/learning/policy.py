@@ -263,11 +263,13 @@ def make_policy(spec, env, seed: Optional[int] = None) -> PolicyFn:
 
 
 #: Task arguments that fix how a policy meets its task rather than the world it acts in: the action's layout
-#: (`leg_groups`, `gains_in_action`, and `phase_gains` with the gains), the agent step (`control_timestep`) and the
+#: (`leg_groups`, `gains_in_action`, and `phase_gains` with the gains), the agent step (`control_timestep`), how
+#: each new action takes over from the last (`action_blend`: the set-points ramped along that many seconds) and the
 #: observation (eq. 11's `history` of frames every `observation_period`, the optional `step_progress` and
 #: `observe_last_action`). A policy trained with one value acts wrongly under another, silently where the sizes
-#: still match (an agent step of 0.1 s run at 0.5 s), so it runs only where its training task's values hold.
-INTERFACE_KWARGS = ("leg_groups", "gains_in_action", "phase_gains", "control_timestep", "history",
+#: still match (an agent step of 0.1 s run at 0.5 s, a policy that changes its gains every step run without the
+#: ramp it learned with), so it runs only where its training task's values hold.
+INTERFACE_KWARGS = ("leg_groups", "gains_in_action", "phase_gains", "control_timestep", "action_blend", "history",
                     "observation_period", "step_progress", "observe_last_action")
 #: The `INTERFACE_KWARGS` that shape the action: what a constant gait brings to a task (it has no observation).
 ACTION_INTERFACE_KWARGS = ("leg_groups", "gains_in_action", "phase_gains")
