@@ -161,8 +161,11 @@ def _python(*args: str) -> None:
 
 
 def strip_command(name: str, policy: str, png: str) -> List[str]:
+    """The rollout of condition `name`'s first benchmark episode, with the policy's own interface (its agent step,
+    action layout and ramp, `robustness.policy_task_kwargs`) as the benchmark ran it."""
     c = robustness.CONDITIONS[name]
-    return ["-m", "laelaps_dmc.rollout", "--task", c.task, "--task_kwargs", json.dumps(c.task_kwargs), "--policy",
+    kwargs = {**c.task_kwargs, **robustness.policy_task_kwargs(policy)}
+    return ["-m", "laelaps_dmc.rollout", "--task", c.task, "--task_kwargs", json.dumps(kwargs), "--policy",
             policy, "--seed", str(robustness.DEFAULTS["seed"]), "--seconds", str(STRIP_SECONDS), "--frames", png,
             "--noprogress"]
 

@@ -74,3 +74,15 @@ def test_unfinished_runs_are_left_out_and_shipping_needs_enough_seeds(tmp_path, 
     assert terrain_report.report(terrain_report.parse(["--runs", str(tmp_path / "empty")])) == 2
     with pytest.raises(SystemExit):
         terrain_report.parse(args + ["--min_seeds", "0"])
+
+
+def test_a_strip_runs_the_policy_with_its_own_interface_under_the_condition():
+    """A gains policy's strip on 6 cm ground: the condition's bumps and the policy's gains in the action, as the
+    benchmark ran it (without them the rollout would refuse the policy)."""
+    gait = "constant:" + os.path.join(terrain_report.ROOT, "agents", "tuned_gait_gains", "gait.json")
+    cmd = terrain_report.strip_command("rough_6cm", gait, "strip.png")
+    assert cmd[cmd.index("--task") + 1] == robustness.CONDITIONS["rough_6cm"].task
+    kwargs = json.loads(cmd[cmd.index("--task_kwargs") + 1])
+    assert kwargs == {**robustness.CONDITIONS["rough_6cm"].task_kwargs, "gains_in_action": True}
+    plain = terrain_report.strip_command("rough_6cm", "nominal", "strip.png")
+    assert json.loads(plain[plain.index("--task_kwargs") + 1]) == dict(robustness.CONDITIONS["rough_6cm"].task_kwargs)
