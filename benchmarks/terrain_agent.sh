@@ -16,6 +16,8 @@
 #   STEPS=120000 TREADMILL_SHARE=0.2 TRAIN_ARGS="--keep_eval_actors"               a fifth of the episodes on the treadmill
 #   KWARGS='{"privileged_state": true, "imu_noise": 1.0, "gains_in_action": true, "action_blend": 0.1}'
 #                                       the PV gains in the action, started at agents/tuned_gait_gains/gait.json
+#   KWARGS='{"privileged_state": true, "imu_noise": 1.0, "speed_cap": 0.3}' STEPS=120000 TRAIN_ARGS="--keep_eval_actors"
+#                                       progress rewarded up to 0.3 m/s only (the treadmill's belt averages 0.25)
 set -uo pipefail
 DIR=${1:?usage: bash benchmarks/terrain_agent.sh DIR  (outside the work tree)}
 STEPS=${STEPS:-60000}

@@ -85,6 +85,24 @@ def test_a_per_step_cost_prices_its_measure_in_every_variant(weight, w, field, v
         assert fn(STEP, priced)[1][channel] == 0.0, name  # nothing measured (no excess, no change): no cost
 
 
+def test_the_speed_cap_rewards_progress_up_to_the_capped_speed_only_in_every_variant():
+    """0.1 m in a 0.5 s step is 0.2 m/s: a 0.3 m/s cap leaves it, a 0.1 m/s cap pays 0.05 m of it; the other
+    channels do not change."""
+    step = dataclasses.replace(STEP, duration=0.5)
+    for name in rewards.REWARDS:
+        fn = rewards.get(name)
+        plain, plain_ch = fn(step, W)
+        assert fn(step, RewardWeights(speed_cap=0.3)) == (plain, plain_ch), name
+        capped, capped_ch = fn(step, RewardWeights(speed_cap=0.1))
+        assert capped_ch["x"] == pytest.approx(35 * 0.1 * 0.5), name
+        assert {k: v for k, v in capped_ch.items() if k != "x"} == {k: v for k, v in plain_ch.items() if k != "x"}
+        assert capped == pytest.approx(plain - 35 * (0.1 - 0.05)), name
+        backward = dataclasses.replace(step, dx=-0.1)  # |dx| as eq. (8) rewards it, capped the same
+        assert fn(backward, RewardWeights(speed_cap=0.1))[1]["x"] == pytest.approx(35 * 0.05), name
+    with pytest.raises(ValueError, match=r"speed_cap=0\.3 m/s needs the agent step's duration > 0 s"):
+        rewards.energy_total(STEP, RewardWeights(speed_cap=0.3))  # a record without the step's duration
+
+
 def test_registry_names_and_channels():
     assert set(rewards.REWARDS) == {"energy_total", "energy_mechanical", "progress", "joint_accel", "energy_cot"}
     assert rewards.channels("energy_total") == ("x", "y", "energy")
@@ -94,7 +112,7 @@ def test_registry_names_and_channels():
 
 
 @pytest.mark.parametrize("field,value", [("w_en", -1.0), ("w_x", float("nan")), ("eps", 0.0), ("w_fall", -5.0),
-                                         ("w_action_rate", -1.0),
+                                         ("w_action_rate", -1.0), ("speed_cap", -0.3), ("speed_cap", float("inf")),
                                          ("soft_torque_limit", 0.0), ("soft_torque_limit", 1.5)])
 def test_bad_weights_are_refused(field, value):
     with pytest.raises(ValueError, match=field):

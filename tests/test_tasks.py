@@ -338,6 +338,20 @@ def test_the_torque_limit_cost_is_the_torque_beyond_the_soft_limit_over_the_step
     assert min(paid) < 0.0  # the start loads some motor beyond half its limit
 
 
+def test_with_a_speed_cap_each_step_earns_the_progress_of_the_capped_speed_at_most():
+    """The nominal trot covers ~0.1 m per 0.5 s step; a 0.05 m/s cap pays 0.025 m of progress per step, the same
+    steps uncapped pay each one's own, and the trot itself (the physics) is the same."""
+    capped, plain = _env(task_kwargs={"speed_cap": 0.05}), _env()
+    for _ in range(6):
+        ts_c = capped.step(capped.task.nominal_action)
+        ts_p = plain.step(plain.task.nominal_action)
+        assert capped.task.metrics["distance"] == plain.task.metrics["distance"]  # the reward leaves the physics
+        want_x = min(plain.task.metrics["reward_x"], 35 * 0.05 * 0.5)
+        assert capped.task.metrics["reward_x"] == pytest.approx(want_x)
+        assert ts_c.reward == pytest.approx(ts_p.reward - plain.task.metrics["reward_x"] + want_x)
+    assert capped.task.metrics["reward_x"] < plain.task.metrics["reward_x"]  # trotting faster than the cap
+
+
 def test_the_action_rate_cost_is_the_squared_change_of_the_agents_action_as_shares_of_its_box():
     """Nothing on an episode's first step or for a repeated action; the change against the previous step otherwise,
     on the agent's own (grouped) action."""

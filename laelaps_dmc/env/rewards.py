@@ -39,6 +39,13 @@ x0 and a N m/rad of gain alike), nothing on an episode's first step. legged_gym'
 policy that acts often pays for the set-point jumps its changes make (issue 26: at a 0.1 s agent step the actor
 chattered at the torque limits).
 
+With `speed_cap` > 0 m/s (beyond the paper; 0 by default) the forward progress is rewarded up to that speed only:
+    rew_x = w_x min(|dx|, speed_cap dt)             dt the agent step's duration
+so a robot gains nothing by trotting faster than the cap and still pays the energy of it. This is the simplest form
+of the velocity command legged_gym's robots track (`_reward_tracking_lin_vel`, a commanded speed rather than "as
+far as you can"), and what a treadmill needs (issue 26: every terrain agent trotted 0.36-0.40 m/s on a belt that
+averages 0.25 m/s and walked off the front of the deck, which its IMU cannot see).
+
 To add a variant, write one function with this signature and add it to `REWARDS` (docs/extending.md).
 """
 
@@ -67,6 +74,7 @@ class StepRecord:
       action_change_sq: sum_j ((a_j - a_prev,j) / (upper_j - lower_j))^2 over the agent's action components, the
         step's action change against the previous step's as shares of the action box (dimensionless); 0 on an
         episode's first step and where no weight needs it.
+      duration: the agent step's duration [s]; 0 where no `speed_cap` needs it.
     """
 
     e_act: float = 0.0
@@ -80,6 +88,7 @@ class StepRecord:
     weight: float = 0.0
     torque_excess_integral: float = 0.0
     action_change_sq: float = 0.0
+    duration: float = 0.0
 
     @property
     def e_tot(self) -> float:
@@ -108,6 +117,8 @@ class RewardWeights:
         saturates at the limit).
       w_action_rate: weight of the squared action change between agent steps, as shares of the action box
         [reward units] (beyond the paper; 0: no such term and no `action_rate` channel).
+      speed_cap: the forward speed [m/s] above which a step's progress earns no more of rew_x (beyond the paper;
+        0: no cap, eq. 8 as published).
     """
 
     w_x: float = 35.0
@@ -120,6 +131,7 @@ class RewardWeights:
     w_torque_limit: float = 0.0
     soft_torque_limit: float = 0.9
     w_action_rate: float = 0.0
+    speed_cap: float = 0.0
 
     def __post_init__(self):
         for field in dataclasses.fields(self):
@@ -137,8 +149,15 @@ RewardFn = Callable[[StepRecord, RewardWeights], Tuple[float, Dict[str, float]]]
 
 
 def progress_terms(step: StepRecord, w: RewardWeights) -> Dict[str, float]:
-    """Eq. (8): {"x": rew_x, "y": rew_y}; rew_x is 0 on a step that ends in a failure."""
-    return {"x": 0.0 if step.failed else w.w_x * abs(step.dx),
+    """Eq. (8): {"x": rew_x, "y": rew_y}; rew_x is 0 on a step that ends in a failure, and with `speed_cap` > 0 it
+    counts at most speed_cap * duration metres of the step's progress."""
+    dx = abs(step.dx)
+    if w.speed_cap > 0 and dx > 0:  # (a step that moved nothing has nothing to cap)
+        if not step.duration > 0:
+            raise ValueError(f"speed_cap={w.speed_cap!r} m/s needs the agent step's duration > 0 s in the step "
+                             f"record, got {step.duration!r}")
+        dx = min(dx, w.speed_cap * step.duration)
+    return {"x": 0.0 if step.failed else w.w_x * dx,
             "y": -w.w_y * (step.abs_y_now - step.abs_y_prev)}
 
 

@@ -153,6 +153,9 @@ def task_params(task_name: str, task_kwargs: Optional[Dict[str, Any]] = None, mo
                       ("torque_limit_termination", 0.0)):
         if getattr(config, name) != off:
             raise ValueError(f"the MJX backend does not run {name}={getattr(config, name)!r} (MuJoCo backend only)")
+    if config.weights.speed_cap:
+        raise ValueError(f"the MJX backend does not run speed_cap={config.weights.speed_cap!r} (its reward is eq. "
+                         "8's uncapped progress; MuJoCo backend only)")
     if config.weights.w_action_rate:
         raise ValueError(f"the MJX backend does not run w_action_rate={config.weights.w_action_rate!r} (its agent "
                          "step keeps no previous action; MuJoCo backend only)")
