@@ -47,32 +47,24 @@ PRIOR=$(realpath "${PRIOR:-agents/tuned_gait_gains/gait.json}")
 [ -f "$PRIOR" ] || { echo "PRIOR=$PRIOR: no such file (a tune_gait JSON, e.g. agents/tuned_gait_gains/gait.json)" >&2; exit 2; }
 PRIOR_TAG=""
 [ "$(basename "$PRIOR")" != "gait.json" ] && PRIOR_TAG="_$(basename "$PRIOR" .json)"
-MAX_YAW=${MAX_YAW:-0}
 YAW_RUN=""
-if [ "$MAX_YAW" != "0" ]; then
-  YAW_RUN=", \"keep_best_max_yaw\": $MAX_YAW"
-  PRIOR_TAG="${PRIOR_TAG}_yaw$MAX_YAW"
-fi
+# add_run VAR KEY TAG: where $VAR is set and not 0, "KEY": $VAR joins the run's train flags and _TAG$VAR the sweep's
+# name.
+add_run() {
+  local value="${!1:-0}"
+  [ "$value" = "0" ] && return 0
+  YAW_RUN="$YAW_RUN, \"$2\": $value"
+  PRIOR_TAG="${PRIOR_TAG}_$3$value"
+}
+add_run MAX_YAW keep_best_max_yaw yaw
 if [ "${KEEP_NO_LIMIT:-0}" = "1" ]; then
   YAW_RUN="$YAW_RUN, \"keep_best_no_torque_limit\": true"
   PRIOR_TAG="${PRIOR_TAG}_keepnolimit"
 fi
-if [ "${CAT:-0}" != "0" ]; then
-  YAW_RUN="$YAW_RUN, \"torque_limit_termination\": $CAT"
-  PRIOR_TAG="${PRIOR_TAG}_cat$CAT"
-fi
-if [ "${PRIOR_BOX:-0}" != "0" ]; then
-  YAW_RUN="$YAW_RUN, \"prior_box\": $PRIOR_BOX"
-  PRIOR_TAG="${PRIOR_TAG}_box$PRIOR_BOX"
-fi
-if [ "${ACTOR_LR:-0}" != "0" ]; then
-  YAW_RUN="$YAW_RUN, \"actor_lr\": $ACTOR_LR"
-  PRIOR_TAG="${PRIOR_TAG}_alr$ACTOR_LR"
-fi
-if [ "${TARGET_ENTROPY:-0}" != "0" ]; then
-  YAW_RUN="$YAW_RUN, \"target_entropy\": $TARGET_ENTROPY"
-  PRIOR_TAG="${PRIOR_TAG}_te$TARGET_ENTROPY"
-fi
+add_run CAT torque_limit_termination cat
+add_run PRIOR_BOX prior_box box
+add_run ACTOR_LR actor_lr alr
+add_run TARGET_ENTROPY target_entropy te
 ALGO_FLAG=()
 if [ "${CRITIC:-}" = "layernorm" ]; then
   # DroQ's critic layout (LayerNorm after each hidden Linear) with its dropout off and one update per agent step:
