@@ -32,7 +32,9 @@
 # PHASE=1; -3 per dimension as the from_scratch preset's, so a near-deterministic actor may stay where the prior sits
 # on an edge of the box, BUILD_NOTES "From scratch: the entropy target keeps SAC off the efficient corner") and adds
 # _te-60 to the name. CRITIC=layernorm puts LayerNorm into the critics (--algo droq, dropout 0, one update per step)
-# and adds _ln to the name. PRIOR_WEIGHT=2 sets the TD3+BC term's weight (default 0.4) and adds _pw2. DRY_RUN=1 prints the sweep directory, task arguments and run arguments and stops.
+# and adds _ln to the name. PRIOR_WEIGHT=2 sets the TD3+BC term's weight (default 0.4) and adds _pw2.
+# PRIOR_MAP=symmetric maps the agent's action around the prior with one scale each way, clipped at the bounds
+# (--prior_map; the prior's corner entries then sit inside tanh's linear range) and adds _symmetric. DRY_RUN=1 prints the sweep directory, task arguments and run arguments and stops.
 # Resumable: run it again with the same DIR and settings. It outlives a machine through its snapshot
 # (`bash benchmarks/campaign_snapshot.sh DIR`, committed as trials finish, in benchmarks/results/campaign/<sweep>): on
 # a new machine, with no sweep in DIR yet, the snapshot's settings and evaluated trials are copied in first.
@@ -65,6 +67,10 @@ add_run CAT torque_limit_termination cat
 add_run PRIOR_BOX prior_box box
 add_run ACTOR_LR actor_lr alr
 add_run TARGET_ENTROPY target_entropy te
+if [ -n "${PRIOR_MAP:-}" ] && [ "$PRIOR_MAP" != "piecewise" ]; then
+  YAW_RUN="$YAW_RUN, \"prior_map\": \"$PRIOR_MAP\""
+  PRIOR_TAG="${PRIOR_TAG}_$PRIOR_MAP"
+fi
 ALGO_FLAG=()
 if [ "${CRITIC:-}" = "layernorm" ]; then
   # DroQ's critic layout (LayerNorm after each hidden Linear) with its dropout off and one update per agent step:

@@ -11,7 +11,8 @@ The ONNX graph is the deterministic policy of `laelaps_dmc.load_policy`, end to 
     output "action"       float32 (batch, 12)        (x0, y0, a) for RF, RH, LF, LH [m]: ellipse centre and radius
                           action = clip(prior + tanh(loc) * scale, low, high), loc = first 12 outputs of the MLP,
                           scale = high - prior where tanh(loc) >= 0 else prior - low, prior = the box's middle
-                          unless the policy was trained with an action prior
+                          unless the policy was trained with an action prior (under its symmetric map both
+                          scales are the larger of the two; `action_prior.scales`)
 
 The graph is written with `onnx.helper` from the weights in the policy file (Gemm + activation per layer, then
 Slice, Tanh, Mul, Add, Max, Min), so no torch exporter (and no onnxscript) is involved and the graph is the same
@@ -32,6 +33,7 @@ import numpy as np
 from absl import flags
 
 from laelaps_dmc import cli
+from laelaps_dmc.learning import action_prior
 from laelaps_dmc.learning.policy import Policy, interface, load_policy
 
 INPUT_NAME, OUTPUT_NAME = "observation", "action"
@@ -92,23 +94,25 @@ def build_model(policy: Policy):
             x = f"hidden{i}"
     a = policy.action_dim
     prior = policy.action_prior if policy.action_prior is not None else (policy.action_high + policy.action_low) / 2
+    scale_up, scale_down = action_prior.scales(policy.action_low, policy.action_high, prior, policy.action_prior_map)
     # The MLP gives (loc, pre-softplus scale); the deterministic action uses loc only.
     inits += [const("loc.starts", np.array([0], np.int64)), const("loc.ends", np.array([a], np.int64)),
               const("loc.axes", np.array([1], np.int64)),
               const("action.prior", prior.astype(np.float32)), const("zero", np.zeros(1, np.float32)),
-              const("action.scale_up", (policy.action_high - prior).astype(np.float32)),
-              const("action.scale_down", (prior - policy.action_low).astype(np.float32)),
+              const("action.scale_up", scale_up.astype(np.float32)),
+              const("action.scale_down", scale_down.astype(np.float32)),
               const("action.low", policy.action_low.astype(np.float32)),
               const("action.high", policy.action_high.astype(np.float32))]
     # u = tanh(loc); action = prior + u (high - prior) for u >= 0, prior + u (prior - low) below (action_prior.py);
-    # the box prior is the middle of the bounds, where both scales are the half range.
+    # the box prior is the middle of the bounds, where both scales are the half range; the symmetric map scales both
+    # sides by the far side's range, and the clip below ends it at the near bound.
     nodes += [helper.make_node("Slice", [x, "loc.starts", "loc.ends", "loc.axes"], ["loc"]),
               helper.make_node("Tanh", ["loc"], ["tanh_loc"]),
               helper.make_node("GreaterOrEqual", ["tanh_loc", "zero"], ["upward"]),
               helper.make_node("Where", ["upward", "action.scale_up", "action.scale_down"], ["scale"]),
               helper.make_node("Mul", ["tanh_loc", "scale"], ["scaled"]),
               helper.make_node("Add", ["scaled", "action.prior"], ["unclipped"]),
-              # The map stays inside the bounds in exact arithmetic; the clip matches load_policy's.
+              # The piecewise map stays inside the bounds in exact arithmetic; the clip matches load_policy's.
               helper.make_node("Max", ["unclipped", "action.low"], ["above_low"]),
               helper.make_node("Min", ["above_low", "action.high"], [OUTPUT_NAME])]
     graph = helper.make_graph(

@@ -35,8 +35,10 @@ def _reference(policy, observations):
     return np.stack([policy(row) for row in observations])
 
 
-def _synthetic_policy(path, *, obs_dim, activation, hidden, seed, weight_scale=1.0):
-    """A policy file with random weights, asymmetric bounds and the given activation (no training needed)."""
+def _synthetic_policy(path, *, obs_dim, activation, hidden, seed, weight_scale=1.0, prior=None,
+                      prior_map="piecewise"):
+    """A policy file with random weights, asymmetric bounds and the given activation (no training needed); `prior`
+    a share of each entry's range from its lower bound, mapped by `prior_map`."""
     torch.manual_seed(seed)
     sizes = [obs_dim, *hidden, 24]
     layers = [{"weight": torch.randn(o, i) * weight_scale / np.sqrt(i), "bias": torch.randn(o) * 0.5}
@@ -45,7 +47,8 @@ def _synthetic_policy(path, *, obs_dim, activation, hidden, seed, weight_scale=1
     high = low + 0.1 + 0.1 * np.linspace(0, 1, 12)
     data = policy_data(task_name="trot", obs_dim=obs_dim, action_dim=12, observation_keys=["a"] * 3,
                        action_low=low, action_high=high, actor_mlp=build_mlp(layers, activation),
-                       hidden_sizes=hidden, activation=activation, config={}, step=7)
+                       hidden_sizes=hidden, activation=activation, config={}, step=7,
+                       prior=None if prior is None else low + np.asarray(prior) * (high - low), prior_map=prior_map)
     torch.save(data, path)
     return path
 
@@ -105,6 +108,22 @@ def test_other_activations_and_step_progress(tmp_path, activation, obs_dim, hidd
     reference = _reference(policy, obs)
     np.testing.assert_allclose(actions, reference, rtol=0, atol=1e-5)
     assert np.isclose(reference, policy.action_high).any()  # large weights: the saturated tanh and clip are checked
+
+
+@pytest.mark.parametrize("prior_map", ["piecewise", "symmetric"])
+def test_a_prior_in_a_corner_is_mapped_in_the_onnx_file_as_in_load_policy(tmp_path, prior_map):
+    """Priors 1e-3 of the range from a bound (a tuned gait's corner): the file maps and clips as the policy does."""
+    prior = np.tile([1e-3, 0.5, 1 - 1e-3], 4)
+    pt = _synthetic_policy(str(tmp_path / "p.pt"), obs_dim=90, activation="relu", hidden=[16], seed=3,
+                           weight_scale=2.0, prior=prior, prior_map=prior_map)
+    policy = export.export(pt, str(tmp_path / "p.onnx"))
+    assert policy.action_prior_map == prior_map
+    obs = export.random_observations(500, 90, seed=5)
+    reference = _reference(policy, obs)
+    np.testing.assert_allclose(_onnx_actions(str(tmp_path / "p.onnx"), obs), reference, rtol=0, atol=1e-5)
+    at_low = np.isclose(reference[:, 0], policy.action_low[0], rtol=0, atol=1e-12)
+    # Piecewise, the bound next to the prior is met only at tanh = -1; symmetric, past 1e-3 of the far side's range.
+    assert bool(at_low.mean() > 0.2) is (prior_map == "symmetric")
 
 
 def test_check_detects_a_file_that_does_not_match(tmp_path, shipped_onnx):

@@ -15,6 +15,7 @@ from laelaps_dmc.learning import action_prior
 from laelaps_dmc import load_policy, suite
 from laelaps_dmc.learning import policy as policy_lib
 from laelaps_dmc.learning import torchrl_env
+from laelaps_dmc.learning.config import LearnerConfig
 
 TINY = ["--preset", "paper", "--task_kwargs", json.dumps({"time_limit": 5.0}), "--learning_starts", "20",
         "--buffer_size", "400", "--batch_size", "32", "--eval_episodes", "1", "--eval_every", "0", "--noprogress"]
@@ -128,6 +129,55 @@ def test_action_prior_maps_zero_to_the_gait_and_stays_inside_the_bounds():
     np.testing.assert_allclose(action_prior.to_physical(np.zeros(12), low, high, None), (low + high) / 2)
     with pytest.raises(ValueError, match="strictly inside"):
         action_prior.check(np.where(np.arange(12) == 2, high, gait), low, high)
+
+
+def test_the_symmetric_map_moves_the_action_as_far_either_way_and_meets_the_near_bound_inside_tanh():
+    """The gait-plus-gains' knee Kp sits 3.4 N m/rad above its 600 bound, 4397 below its 5000 one: piecewise, u = -0.5
+    moves it 1.7 N m/rad and u = +0.5 2198; symmetric, both 2198 (the lower one clipped at the bound, met at u =
+    -3.4 / 4397)."""
+    low, high = np.array([600.0, -0.10]), np.array([5000.0, 0.10])
+    prior = np.array([603.4, 0.0])
+    u = np.array([[-0.5, -0.5], [0.5, 0.5]])
+    piecewise = action_prior.to_physical(u, low, high, prior)
+    np.testing.assert_allclose(piecewise - prior, [[-1.7, -0.05], [2198.3, 0.05]])
+    symmetric = action_prior.to_physical(u, low, high, prior, "symmetric")
+    np.testing.assert_allclose(symmetric, [[600.0, -0.05], [603.4 + 2198.3, 0.05]])  # the middle entry: unchanged
+    np.testing.assert_allclose(action_prior.to_physical(np.zeros(2), low, high, prior, "symmetric"), prior)
+    np.testing.assert_allclose(action_prior.to_physical(np.ones(2), low, high, prior, "symmetric"), high)
+    np.testing.assert_allclose(action_prior.to_physical(-np.ones(2), low, high, prior, "symmetric"), low)
+    edge = -3.4 / 4396.6
+    np.testing.assert_allclose(action_prior.to_physical([edge, 0.0], low, high, prior, "symmetric")[0], 600.0)
+    np.testing.assert_allclose(action_prior.to_normalized(low, low, high, prior, "symmetric"), [edge, -1.0])
+    with pytest.raises(ValueError, match="prior map 'mirror': not one of piecewise, symmetric"):
+        action_prior.to_physical(u, low, high, prior, "mirror")
+    with pytest.raises(ValueError, match="prior_map='symmetric' maps the agent's action around an action prior"):
+        LearnerConfig(prior_map="symmetric")  # the box prior has no prior to map around
+    with pytest.raises(ValueError, match="prior_map='mirror' must be one of piecewise, symmetric"):
+        LearnerConfig(action_prior="tuned", prior_map="mirror")
+
+
+def test_the_symmetric_torchrl_transform_and_policy_file_map_alike(tmp_path):
+    env0 = suite.load("laelaps", "trot_energy")
+    spec = env0.action_spec()
+    prior = action_prior.resolve("tuned", spec.minimum, spec.maximum)  # x0 and a in corners of the box
+    env = torchrl_env.make_env("trot_energy", 0, action_prior=prior.tolist(), prior_map="symmetric")
+    transform = env.transform[-4]
+    u = torch.tensor(np.random.default_rng(2).uniform(-1, 1, (50, 12)), dtype=torch.float32)
+    want = action_prior.to_physical(u.numpy(), spec.minimum, spec.maximum, prior, "symmetric")
+    np.testing.assert_allclose(transform._inv_apply_transform(u).numpy(), want, atol=1e-5)
+    assert np.isclose(want, spec.minimum).any()  # clipped at the near bound
+    mlp = torch.nn.Sequential(torch.nn.Linear(90, 4), torch.nn.ReLU(), torch.nn.Linear(4, 24))
+    data = policy_lib.policy_data(task_name="trot_energy", obs_dim=90, action_dim=12, observation_keys=[],
+                                  action_low=spec.minimum, action_high=spec.maximum, actor_mlp=mlp, hidden_sizes=[4],
+                                  activation="relu", config={}, step=0, prior=prior, prior_map="symmetric")
+    torch.save(data, tmp_path / "policy.pt")
+    policy = load_policy(tmp_path / "policy.pt")
+    obs = np.random.default_rng(3).normal(size=90).astype(np.float32)
+    u_policy = np.tanh(policy.loc(obs))
+    np.testing.assert_allclose(policy(obs), transform._inv_apply_transform(
+        torch.tensor(u_policy, dtype=torch.float32)).numpy(), atol=1e-5)
+    del data["action_prior_map"]  # a file written before the map was recorded maps piecewise
+    assert policy_lib.Policy(data).action_prior_map == "piecewise"
 
 
 def test_the_torchrl_transform_and_the_policy_file_use_the_same_prior(tmp_path):
@@ -415,3 +465,18 @@ def test_a_residual_box_bounds_the_learner_around_its_prior_and_the_policy_file_
     assert np.all(action >= lower) and np.all(action <= upper)
     bad = _run("--total_steps", "30", "--logdir", str(tmp_path / "bad"), "--prior_box", "0.1", *TINY)
     assert bad.returncode != 0 and "prior_box=0.1" in bad.stderr and "Traceback" not in bad.stderr
+
+
+def test_a_run_with_the_symmetric_map_writes_it_into_its_policy_and_refuses_it_without_a_prior(tmp_path):
+    logdir = str(tmp_path / "symmetric")
+    proc = _run("--total_steps", "30", "--logdir", logdir, "--action_prior", "tuned", "--prior_map", "symmetric",
+                *TINY)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    policy = load_policy(os.path.join(logdir, "policy.pt"))
+    assert policy.action_prior_map == "symmetric"
+    assert json.load(open(os.path.join(logdir, "config.json")))["learner"]["prior_map"] == "symmetric"
+    for flags_, message in ((("--prior_map", "symmetric"), "prior_map='symmetric' maps the agent's action"),
+                            (("--action_prior", "tuned", "--prior_map", "symmetric", "--backend", "mjx"),
+                             "--prior_map=symmetric is not supported by --backend mjx")):
+        bad = _run("--total_steps", "30", "--logdir", str(tmp_path / "bad"), *flags_, *TINY)
+        assert bad.returncode != 0 and message in bad.stderr and "Traceback" not in bad.stderr, bad.stderr[-2000:]

@@ -7,6 +7,20 @@ bounds. A prior p strictly inside the bounds (the task's nominal gait, or a tune
 
 piecewise affine, so u = +-1 still reach the bounds and the box is the paper's. A learner then starts its search
 from a gait that already trots instead of from the middle of the box.
+
+That map is steep on the far side of a prior near a bound and flat on the near side: the tuned gaits sit in
+corners of the box (CMA-ES's x0 of agents/tuned_gait/gait.json is 1/1395 of its range from the lower bound, the
+gait-plus-gains' knee Kp 1/1297), so the same change of u moves x0 1395 times further inward than outward, the
+exploration noise SAC draws in u is the same lopsided walk into the box, and the bound itself is reached only at
+u = -1, where tanh's saturation costs the policy all its entropy (BUILD_NOTES, "From scratch: the entropy target
+keeps SAC off the efficient corner"). The `symmetric` map (`PRIOR_MAPS`) scales both sides by the far side's
+range and clips at the bounds:
+
+    a = clip(p + u s, low, high),   s = max(high - p, p - low),
+
+so u = +-1 still reach the whole box, a change of u moves the action as far either way, and the near bound is met at
+|u| = (p - low) / s, inside tanh's linear range: beyond it a policy can keep its entropy in u and still act exactly
+at the bound.
 """
 
 from __future__ import annotations
@@ -19,6 +33,10 @@ from typing import Optional
 import numpy as np
 
 BOX = "box"
+#: How the agent's u in [-1, 1] maps onto the action around a prior: `piecewise` (each side of the prior scaled to
+#: its bound, the default) or `symmetric` (both sides scaled by the far side's range, clipped at the bounds).
+PIECEWISE, SYMMETRIC = "piecewise", "symmetric"
+PRIOR_MAPS = (PIECEWISE, SYMMETRIC)
 NOMINAL = "nominal"
 TUNED = "tuned"
 #: How far inside the bounds `resolve` moves a named or file prior that lies on (or within this of) one, as a fraction
@@ -67,20 +85,39 @@ def residual_box(prior, low, high, fraction: float):
     return np.maximum(low, prior - half), np.minimum(high, prior + half)
 
 
-def to_physical(u, low, high, prior: Optional[np.ndarray] = None) -> np.ndarray:
+def check_map(prior_map: str) -> str:
+    if prior_map not in PRIOR_MAPS:
+        raise ValueError(f"prior map {prior_map!r}: not one of {', '.join(PRIOR_MAPS)}")
+    return prior_map
+
+
+def scales(low, high, prior, prior_map: str = PIECEWISE):
+    """(scale_up, scale_down): how far the action moves per unit of u above and below `prior` (the module
+    docstring's maps; `symmetric` has one scale, the far side's range)."""
+    low, high, prior = (np.asarray(v, np.float64) for v in (low, high, prior))
+    up, down = high - prior, prior - low
+    if check_map(prior_map) == SYMMETRIC:
+        up = down = np.maximum(up, down)
+    return up, down
+
+
+def to_physical(u, low, high, prior: Optional[np.ndarray] = None, prior_map: str = PIECEWISE) -> np.ndarray:
     """The physical action [m] of a normalised one u in [-1, 1]; `prior` None is the box's middle."""
     u, low, high = (np.asarray(v, np.float64) for v in (u, low, high))
     if prior is None:
         return (high + low) / 2 + (high - low) / 2 * u
-    return prior + u * np.where(u >= 0, high - prior, prior - low)
+    up, down = scales(low, high, prior, prior_map)
+    return np.clip(prior + u * np.where(u >= 0, up, down), low, high)  # (the piecewise map never leaves the box)
 
 
-def to_normalized(a, low, high, prior: Optional[np.ndarray] = None) -> np.ndarray:
-    """The inverse of `to_physical`."""
+def to_normalized(a, low, high, prior: Optional[np.ndarray] = None, prior_map: str = PIECEWISE) -> np.ndarray:
+    """The inverse of `to_physical` (under the symmetric map, of its unclipped part: a bound maps to where the clip
+    starts)."""
     a, low, high = (np.asarray(v, np.float64) for v in (a, low, high))
     if prior is None:
         return (a - (high + low) / 2) / ((high - low) / 2)
-    return (a - prior) / np.where(a >= prior, high - prior, prior - low)
+    up, down = scales(low, high, prior, prior_map)
+    return (a - prior) / np.where(a >= prior, up, down)
 
 
 def resolve(spec: str, low, high, nominal_action=None) -> Optional[np.ndarray]:

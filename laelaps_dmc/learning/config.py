@@ -15,6 +15,7 @@ import math
 from typing import Any, Dict, List, Mapping, Optional, Tuple
 
 from laelaps_dmc.env.config import _finite_positive, field_docs  # noqa: F401  (field_docs: one place for both)
+from laelaps_dmc.learning.action_prior import PRIOR_MAPS
 
 #: Physics backends of the training environments (RunConfig.backend).
 BACKENDS = ("mujoco", "mjx")
@@ -103,6 +104,11 @@ class LearnerConfig:
     action (0 at the prior). This is TD3+BC (Fujimoto & Gu 2021) with the prior gait as the behaviour; their
     alpha = 2.5 is prior_weight = 0.4. Scaling by |Q| keeps the pull the same across reward weights and as the
     critics grow. 0: none (the paper's SAC)."""
+    prior_map: str = "piecewise"
+    """With an action prior, how the agent's [-1, 1] maps onto the action around it: piecewise (each side scaled to
+    its bound, so u = 0 is the prior and +-1 the bounds) or symmetric (both sides scaled by the far side's range and
+    clipped at the bounds, so a change of u moves the action as far either way and a prior in a corner of the box is
+    not at tanh's saturation; `action_prior.PRIOR_MAPS`). policy.pt and the ONNX export record it."""
     prior_box: float = 0.0
     """With an action prior: the agent's action box narrowed to the prior +- this share of each entry's range
     (clipped to the task's bounds; `action_prior.residual_box`), so the policy learns a bounded residual on the prior
@@ -138,6 +144,11 @@ class LearnerConfig:
                 and 0.0 <= self.prior_box <= 1.0):
             raise ValueError(f"prior_box={self.prior_box!r} must be a share of each action entry's range in [0, 1] "
                              "(0: the whole box)")
+        if self.prior_map not in PRIOR_MAPS:
+            raise ValueError(f"prior_map={self.prior_map!r} must be one of {', '.join(PRIOR_MAPS)}")
+        if self.prior_map != PRIOR_MAPS[0] and self.action_prior == "box":
+            raise ValueError(f"prior_map={self.prior_map!r} maps the agent's action around an action prior; "
+                             "action_prior='box' has none (give nominal, tuned or a gait JSON file)")
         if self.prior_box and self.action_prior == "box":
             raise ValueError(f"prior_box={self.prior_box} narrows the action box around an action prior; "
                              "action_prior='box' has none (give nominal, tuned or a gait JSON file)")

@@ -100,6 +100,10 @@ class Policy:
                              f"match obs_dim={self.obs_dim}, action_dim={self.action_dim}")
         prior = data.get("action_prior")
         self.action_prior = None if prior is None else action_prior.check(prior, self.action_low, self.action_high)
+        try:
+            self.action_prior_map = action_prior.check_map(str(data.get("action_prior_map", action_prior.PIECEWISE)))
+        except ValueError as e:
+            raise ValueError(f"policy file {path}: {e}") from None
         #: The mujoco / dm-control versions the file records (`recorded_versions`), None when unknown.
         self.versions = recorded_versions(data, path)
 
@@ -121,7 +125,7 @@ class Policy:
 
     def __call__(self, observation) -> np.ndarray:
         action = action_prior.to_physical(np.tanh(self.loc(observation)), self.action_low, self.action_high,
-                                          self.action_prior)
+                                          self.action_prior, self.action_prior_map)
         return np.clip(action, self.action_low, self.action_high)
 
     def __repr__(self):
@@ -130,10 +134,12 @@ class Policy:
 
 
 def policy_data(*, task_name, obs_dim, action_dim, observation_keys, action_low, action_high, actor_mlp,
-                hidden_sizes, activation, config, step, prior=None) -> dict:
-    """The dict that a policy.pt holds (tensors and plain data only); `prior` None is the box prior. Its "versions"
-    are the installed mujoco / dm-control, the physics the file's numbers come from."""
-    extra = {} if prior is None else {"action_prior": [float(v) for v in np.asarray(prior).ravel()]}
+                hidden_sizes, activation, config, step, prior=None, prior_map: str = action_prior.PIECEWISE) -> dict:
+    """The dict that a policy.pt holds (tensors and plain data only); `prior` None is the box prior, `prior_map`
+    how the agent's [-1, 1] maps around it (`action_prior.PRIOR_MAPS`; a file without one maps piecewise). Its
+    "versions" are the installed mujoco / dm-control, the physics the file's numbers come from."""
+    extra = {} if prior is None else {"action_prior": [float(v) for v in np.asarray(prior).ravel()],
+                                      "action_prior_map": action_prior.check_map(prior_map)}
     return {**extra,
         "format": POLICY_FORMAT, "version": POLICY_VERSION, "task_name": str(task_name), "step": int(step),
         "obs_dim": int(obs_dim), "action_dim": int(action_dim), "observation_keys": [str(k) for k in observation_keys],

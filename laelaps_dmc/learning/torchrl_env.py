@@ -185,20 +185,24 @@ def observation_keys(env) -> tuple:
 class PriorActionScaling(ActionScaling):
     """`ActionScaling` whose zero lands on an action prior: the piecewise-affine map of `laelaps_dmc.learning.action_prior`.
 
-    The policy still acts in [-1, 1] and +-1 still reach the bounds `low`, `high`; only the map in between moves.
+    The policy still acts in [-1, 1] and +-1 still reach the bounds `low`, `high`; only the map in between moves
+    (`prior_map`: each side scaled to its bound, or both by the far side's range and clipped, `action_prior.scales`).
     The bounds are the task's, or a box inside them around the prior (a residual learner's,
     `action_prior.residual_box`): `low`, `high` then say where the agent's +-1 land.
     """
 
-    def __init__(self, low, high, prior):
+    def __init__(self, low, high, prior, prior_map: str = action_prior.PIECEWISE):
         low, high = np.asarray(low, np.float64), np.asarray(high, np.float64)
         prior = action_prior.check(prior, low, high)
+        up, down = action_prior.scales(low, high, prior, prior_map)
         self.low, self.high = low, high  # float64, as the agent's box is recorded (policy.pt's action_low / high)
         super().__init__(loc=torch.as_tensor((high + low) / 2, dtype=torch.float32),
                          scale=torch.as_tensor((high - low) / 2, dtype=torch.float32))
         self.register_buffer("prior", torch.as_tensor(prior, dtype=torch.float32))
-        self.register_buffer("scale_up", torch.as_tensor(high - prior, dtype=torch.float32))
-        self.register_buffer("scale_down", torch.as_tensor(prior - low, dtype=torch.float32))
+        self.register_buffer("scale_up", torch.as_tensor(up, dtype=torch.float32))
+        self.register_buffer("scale_down", torch.as_tensor(down, dtype=torch.float32))
+        self.register_buffer("action_low", torch.as_tensor(low, dtype=torch.float32))
+        self.register_buffer("action_high", torch.as_tensor(high, dtype=torch.float32))
 
     def _transform_leaf(self, leaf_spec):
         # The agent's box is [-1, 1] whatever the bounds: TorchRL maps the task's spec through loc and scale, which
@@ -207,15 +211,18 @@ class PriorActionScaling(ActionScaling):
         return Bounded(low=-1.0, high=1.0, shape=leaf_spec.shape, device=leaf_spec.device, dtype=leaf_spec.dtype)
 
     def _inv_apply_transform(self, action: torch.Tensor) -> torch.Tensor:  # policy [-1, 1] -> env [m]
-        prior, up, down = (t.to(action.device) for t in (self.prior, self.scale_up, self.scale_down))
-        return prior + action * torch.where(action >= 0, up, down)
+        prior, up, down, low, high = (t.to(action.device) for t in (self.prior, self.scale_up, self.scale_down,
+                                                                   self.action_low, self.action_high))
+        # (the piecewise map stays in the box; the symmetric one is clipped at the near bound)
+        return torch.minimum(torch.maximum(prior + action * torch.where(action >= 0, up, down), low), high)
 
     def _apply_transform(self, action: torch.Tensor) -> torch.Tensor:  # env [m] -> policy [-1, 1]
         prior, up, down = (t.to(action.device) for t in (self.prior, self.scale_up, self.scale_down))
-        return (action - prior) / torch.where(action >= prior, up, down)
+        return ((action - prior) / torch.where(action >= prior, up, down)).clamp(-1.0, 1.0)
 
 
-def transform_env(base_env: ComposerWrapper, prior=None, bounds=None) -> TransformedEnv:
+def transform_env(base_env: ComposerWrapper, prior=None, bounds=None,
+                  prior_map: str = action_prior.PIECEWISE) -> TransformedEnv:
     """Adds the flat float32 `observation` (eq. 11 order), DoubleToFloat, the action scaling (onto the bounds, with
     `prior` as the zero when given; onto `bounds`, (lower, upper) inside the task's, instead when given: a residual
     learner's box around `prior`), InitTracker, StepCounter, RewardSum."""
@@ -240,7 +247,7 @@ def transform_env(base_env: ComposerWrapper, prior=None, bounds=None) -> Transfo
         # library) also squashes to [-1, 1] and rescales, and its target entropy -dim(A) refers to that space:
         # in metres, even a uniform policy has entropy sum(log(high - low)) = -23.8 < -12, and alpha would grow
         # without bound.
-        ActionScaling() if prior is None else PriorActionScaling(*(bounds or physical), prior),
+        ActionScaling() if prior is None else PriorActionScaling(*(bounds or physical), prior, prior_map),
         InitTracker(),
         StepCounter(),
         RewardSum(),  # writes EPISODE_REWARD_KEY
@@ -252,7 +259,7 @@ def make_env(task_name: str = "trot_energy", seed: Optional[int] = None, *,
              task_kwargs: Optional[Mapping[str, Any]] = None,
              environment_kwargs: Optional[Mapping[str, Any]] = None, device="cpu", metrics: bool = True,
              action_prior=None, action_bounds=None, treadmill_share: float = 0.0,
-             **wrapper_kwargs) -> TransformedEnv:
+             prior_map: str = "piecewise", **wrapper_kwargs) -> TransformedEnv:
     """A TorchRL env for `laelaps_dmc.suite` task `task_name` (module level, so worker processes can pickle it).
 
     Args:
@@ -264,6 +271,7 @@ def make_env(task_name: str = "trot_energy", seed: Optional[int] = None, *,
       action_prior: None (the policy's zero is the middle of the bounds) or the physical action [m] it maps to.
       action_bounds: None (the policy's +-1 reach the task's bounds) or (lower, upper) within them around
         `action_prior`, where they land instead (a residual learner, `LearnerConfig.prior_box`).
+      prior_map: how the agent's [-1, 1] maps around `action_prior` (`action_prior.PRIOR_MAPS`).
       treadmill_share: on a curriculum task (`suite.CURRICULUM_TASKS`), the share of episodes run on the changing
         treadmill instead (`suite.treadmill_companion`; an `EpisodeMixture`); 0: none.
       **wrapper_kwargs: more `ComposerWrapper` arguments (`from_pixels`, `render_kwargs`, ...).
@@ -274,7 +282,7 @@ def make_env(task_name: str = "trot_energy", seed: Optional[int] = None, *,
     env = suite.load(suite.DOMAIN, task_name, task_kwargs=task_kwargs, environment_kwargs=environment_kwargs)
     if not treadmill_share:
         return transform_env(ComposerWrapper(env=env, device=device, metrics=metrics, **wrapper_kwargs), action_prior,
-                             action_bounds)
+                             action_bounds, prior_map)
     if not 0.0 < treadmill_share < 1.0:
         raise ValueError(f"treadmill_share={treadmill_share!r} must be in [0, 1)")
     name, kwargs = suite.treadmill_companion(task_name, task_kwargs)
@@ -288,7 +296,7 @@ def make_env(task_name: str = "trot_energy", seed: Optional[int] = None, *,
     wrapped = [ComposerWrapper(env=e, device=device, metrics=metrics, metric_keys=keys, **wrapper_kwargs)
                for e in (env, belt)]
     mixture = EpisodeMixture(wrapped, [1.0 - treadmill_share, treadmill_share], seed=seed)
-    return transform_env(mixture, action_prior, action_bounds)
+    return transform_env(mixture, action_prior, action_bounds, prior_map)
 
 
 def physical_action_bounds(env):
@@ -310,9 +318,9 @@ def agent_action_bounds(env: TransformedEnv):
     return physical_action_bounds(env)
 
 
-def physical_action(normalized, low, high, prior=None) -> np.ndarray:
+def physical_action(normalized, low, high, prior=None, prior_map: str = action_prior.PIECEWISE) -> np.ndarray:
     """Maps an action in [-1, 1] onto [low, high] (the inverse of the env's action scaling)."""
-    return action_prior.to_physical(normalized, low, high, prior)
+    return action_prior.to_physical(normalized, low, high, prior, prior_map)
 
 
 def flat_observation_dim(env: TransformedEnv) -> int:

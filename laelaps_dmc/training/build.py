@@ -34,6 +34,9 @@ def env_arguments(cfg: RunConfig, training: bool = False, terrain_level: Optiona
         prior = action_prior.resolve(cfg.learner.action_prior, spec.minimum, spec.maximum, task.nominal_action)
     except (ValueError, FileNotFoundError) as e:
         raise cli.FlagError(f"--action_prior={cfg.learner.action_prior!r}: {e}") from None
+    if cfg.learner.prior_map != action_prior.PIECEWISE and cfg.backend == "mjx":
+        raise cli.FlagError(f"--prior_map={cfg.learner.prior_map} is not supported by --backend mjx (its env maps "
+                            "the action piecewise); use --backend mujoco or --prior_map piecewise")
     bounds = None
     if cfg.learner.prior_box:  # a residual learner: the agent's box is a neighbourhood of the prior
         if cfg.backend == "mjx":
@@ -48,7 +51,7 @@ def env_arguments(cfg: RunConfig, training: bool = False, terrain_level: Optiona
             raise cli.FlagError(f"--treadmill_share={cfg.treadmill_share}: {e}") from None
     return {"task_kwargs": task_kwargs, "environment_kwargs": cfg.environment_kwargs,
             "action_prior": None if prior is None else prior.tolist(), "action_bounds": bounds,
-            "treadmill_share": float(cfg.treadmill_share)}
+            "treadmill_share": float(cfg.treadmill_share), "prior_map": cfg.learner.prior_map}
 
 
 def training_task_kwargs(cfg: RunConfig, terrain_level: Optional[float] = None) -> Dict[str, Any]:
@@ -92,7 +95,8 @@ def build_run(cfg: RunConfig, ckpt, saved_json) -> Run:
     env_info = {"obs_dim": torchrl_env.flat_observation_dim(eval_env),
                 "action_dim": int(eval_env.action_spec_unbatched.shape[-1]),
                 "observation_keys": list(torchrl_env.observation_keys(eval_env.base_env.composer_env)),
-                "action_low": low.tolist(), "action_high": high.tolist(), "action_prior": env_kwargs["action_prior"]}
+                "action_low": low.tolist(), "action_high": high.tolist(), "action_prior": env_kwargs["action_prior"],
+                "action_prior_map": env_kwargs["prior_map"]}
     if ckpt is not None:
         checkpoints.check_checkpoint(ckpt, os.path.join(cfg.logdir, CHECKPOINT_FILE), task=cfg.task,
                                      obs_dim=env_info["obs_dim"],

@@ -13,6 +13,7 @@ from absl import flags
 
 from laelaps_dmc import cli, config as config_lib, suite
 from laelaps_dmc.config import LearnerConfig, RunConfig
+from laelaps_dmc.learning.action_prior import PRIOR_MAPS
 
 TASKS = suite.TASKS_BY_DOMAIN[suite.DOMAIN]
 
@@ -22,7 +23,7 @@ _LOWER_BOUNDS = {"total_steps": 1, "num_workers": 1, "frames_per_batch": 1, "eva
                  "max_train_seconds": 0.0, "num_envs": 1, "keep_best_max_yaw": 0.0,
                  "torque_limit_termination": 0.0}
 _ENUMS = {"task": TASKS, "activation": ("relu", "tanh", "elu"), "preset": ("",) + tuple(config_lib.PRESETS),
-          "backend": config_lib.BACKENDS, "keep_best": config_lib.KEEP_BEST}
+          "backend": config_lib.BACKENDS, "keep_best": config_lib.KEEP_BEST, "prior_map": PRIOR_MAPS}
 _JSON_FIELDS = ("task_kwargs", "environment_kwargs")
 
 

@@ -60,7 +60,7 @@ class Run:
             action_high=info["action_high"], actor_mlp=self.learner.actor_mlp(),
             hidden_sizes=self.cfg.learner.hidden_sizes, activation=self.cfg.learner.activation,
             step=self.counters["step"], config={k: v for k, v in self.config_json.items() if k != "resumes"},
-            prior=info["action_prior"])
+            prior=info["action_prior"], prior_map=info.get("action_prior_map", "piecewise"))
 
     def checkpoint(self):
         data = {"format": checkpoints.CHECKPOINT_FORMAT, "version": checkpoints.CHECKPOINT_VERSION,
