@@ -201,8 +201,8 @@ class PriorActionScaling(ActionScaling):
         self.register_buffer("prior", torch.as_tensor(prior, dtype=torch.float32))
         self.register_buffer("scale_up", torch.as_tensor(up, dtype=torch.float32))
         self.register_buffer("scale_down", torch.as_tensor(down, dtype=torch.float32))
-        self.register_buffer("action_low", torch.as_tensor(low, dtype=torch.float32))
-        self.register_buffer("action_high", torch.as_tensor(high, dtype=torch.float32))
+        self.register_buffer("action_low", torch.tensor(low, dtype=torch.float32))  # (copies: the spec's are read-only)
+        self.register_buffer("action_high", torch.tensor(high, dtype=torch.float32))
 
     def _transform_leaf(self, leaf_spec):
         # The agent's box is [-1, 1] whatever the bounds: TorchRL maps the task's spec through loc and scale, which
