@@ -23,7 +23,9 @@
 # hit their limit") and adds _kvhip45 to the name. KEEP_NO_LIMIT=1 keeps only an evaluation in which no motor sat at its
 # torque limit after the first gait cycle (--keep_best_no_torque_limit) and adds _keepnolimit to the name. CAT=0.5
 # ends a training episode at a step with a motor at its torque limit with probability 0.5 (--torque_limit_termination:
-# constraints as terminations, the evaluations untouched) and adds _cat0.5 to the name. PHASE=1 puts a stance and a
+# constraints as terminations, the evaluations untouched) and adds _cat0.5 to the name. CAT_START=6000 turns CaT on
+# only from agent step 6000 (--torque_limit_termination_start: the trot found first, its limit hits unlearned after)
+# and adds _catfrom6000. PHASE=1 puts a stance and a
 # swing set of the four gains into the action (task argument phase_gains; PRIOR must then hold 20 numbers, e.g. a
 # tune_gait search with phase_gains) and adds _phase to the name. PRIOR_BOX=0.1 makes the learner a bounded residual
 # on the prior: its action box is the prior +- 0.1 of each entry's range (--prior_box), and adds _box0.1 to the
@@ -34,7 +36,9 @@
 # _te-60 to the name. CRITIC=layernorm puts LayerNorm into the critics (--algo droq, dropout 0, one update per step)
 # and adds _ln to the name. PRIOR_WEIGHT=2 sets the TD3+BC term's weight (default 0.4) and adds _pw2.
 # PRIOR_MAP=symmetric maps the agent's action around the prior with one scale each way, clipped at the bounds
-# (--prior_map; the prior's corner entries then sit inside tanh's linear range) and adds _symmetric. DRY_RUN=1 prints the sweep directory, task arguments and run arguments and stops.
+# (--prior_map; the prior's corner entries then sit inside tanh's linear range) and adds _symmetric.
+# KEEP_EVAL_ACTORS=1 also writes every evaluation's actor (--keep_eval_actors; training and the kept actor unchanged,
+# so the sweep keeps its name). DRY_RUN=1 prints the sweep directory, task arguments and run arguments and stops.
 # Resumable: run it again with the same DIR and settings. It outlives a machine through its snapshot
 # (`bash benchmarks/campaign_snapshot.sh DIR`, committed as trials finish, in benchmarks/results/campaign/<sweep>): on
 # a new machine, with no sweep in DIR yet, the snapshot's settings and evaluated trials are copied in first.
@@ -64,12 +68,16 @@ if [ "${KEEP_NO_LIMIT:-0}" = "1" ]; then
   PRIOR_TAG="${PRIOR_TAG}_keepnolimit"
 fi
 add_run CAT torque_limit_termination cat
+add_run CAT_START torque_limit_termination_start catfrom
 add_run PRIOR_BOX prior_box box
 add_run ACTOR_LR actor_lr alr
 add_run TARGET_ENTROPY target_entropy te
 if [ -n "${PRIOR_MAP:-}" ] && [ "$PRIOR_MAP" != "piecewise" ]; then
   YAW_RUN="$YAW_RUN, \"prior_map\": \"$PRIOR_MAP\""
   PRIOR_TAG="${PRIOR_TAG}_$PRIOR_MAP"
+fi
+if [ "${KEEP_EVAL_ACTORS:-0}" = "1" ]; then
+  YAW_RUN="$YAW_RUN, \"keep_eval_actors\": true"
 fi
 ALGO_FLAG=()
 if [ "${CRITIC:-}" = "layernorm" ]; then

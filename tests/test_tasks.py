@@ -445,3 +445,20 @@ def test_constraints_as_terminations_act_on_the_training_environments_only():
         config_lib.RunConfig(logdir="/tmp/x", task_kwargs={"torque_limit_termination": 0.5})
     with pytest.raises(ValueError, match=r"torque_limit_termination=2 must be a probability"):
         config_lib.RunConfig(logdir="/tmp/x", torque_limit_termination=2)
+
+
+def test_constraints_as_terminations_start_at_their_step():
+    """--torque_limit_termination_start: the training environments end no episode at a torque limit before that
+    agent step and do from it on (a resumed run past it too); the evaluations never."""
+    from laelaps_dmc import config as config_lib
+    from laelaps_dmc.training import build
+    cfg = config_lib.RunConfig(task="trot_cot_gains", logdir="/tmp/x", torque_limit_termination=0.5,
+                               torque_limit_termination_start=6000)
+    assert "torque_limit_termination" not in build.training_task_kwargs(cfg, step=5999)
+    assert build.training_task_kwargs(cfg, step=6000)["torque_limit_termination"] == 0.5
+    assert build.training_task_kwargs(cfg, step=9000)["torque_limit_termination"] == 0.5
+    assert "torque_limit_termination" not in build.evaluation_task_kwargs(cfg)
+    with pytest.raises(ValueError, match=r"torque_limit_termination_start=6000 needs torque_limit_termination > 0"):
+        config_lib.RunConfig(logdir="/tmp/x", torque_limit_termination_start=6000)
+    with pytest.raises(ValueError, match=r"torque_limit_termination_start=-1 must be an agent step >= 0"):
+        config_lib.RunConfig(logdir="/tmp/x", torque_limit_termination=0.5, torque_limit_termination_start=-1)

@@ -454,6 +454,25 @@ def test_coarse_training_physics_evaluates_at_5khz_and_reports_the_transfer_gap(
     assert json.load(open(os.path.join(logdir, "config.json")))["train_physics_timestep"] == pytest.approx(0.0004)
 
 
+def test_torque_limit_terminations_start_mid_run(tmp_path):
+    """--torque_limit_termination_start 60: a random actor on the gains task hits torque limits all the time, yet
+    before step 60 every terminated training episode is a fall; from the cat_start row on, episodes end at a limit
+    (terminated, not fallen)."""
+    logdir = str(tmp_path / "run")
+    proc = _run("--task", "trot_energy_gains", "--total_steps", "120", "--logdir", logdir, "--eval_every", "0",
+                "--checkpoint_every", "1000", "--torque_limit_termination", "1", "--torque_limit_termination_start",
+                "60", *TINY)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    rows = _rows(logdir)
+    start = [int(r["step"]) for r in rows if r["kind"] == "cat_start"]
+    assert start == [60]
+    episodes = [(int(r["step"]), r["terminated"] == "1" and float(r["fallen"]) == 0.0) for r in rows
+                if r["kind"] == "episode"]
+    assert not any(at_limit for step, at_limit in episodes if step <= 60)
+    assert sum(at_limit for step, at_limit in episodes if step > 60) >= 3
+    assert json.load(open(os.path.join(logdir, "config.json")))["torque_limit_termination_start"] == 60
+
+
 def test_a_training_physics_timestep_that_does_not_divide_the_pv_period_is_a_flag_error(tmp_path):
     proc = _run("--total_steps", "60", "--logdir", str(tmp_path / "run"), "--train_physics_timestep", "0.0003",
                 *TINY)

@@ -222,6 +222,11 @@ class RunConfig:
     """On the training environments only, the probability that a step with a motor at its torque limit (after the
     first gait cycle) ends the episode as terminated: task argument `torque_limit_termination`, constraints as
     terminations (CaT). The evaluations keep the task's own episodes (0: off)."""
+    torque_limit_termination_start: int = 0
+    """The agent step from which `torque_limit_termination` acts (0: from the start). Until then the training
+    environments run without it; at this step the collector is rebuilt with it on: the learner first finds a trot
+    under the plain reward, then unlearns its torque-limit hits (issue 27: CaT from step 0 ends the exploring
+    learner's episodes after 5-8 steps, too short to reach a goal)."""
     keep_best_no_torque_limit: bool = False
     """With keep_best return or cost_of_transport, keep only an evaluation in which no motor sat at its torque limit
     after the first gait cycle (`torque_limit_share` 0 in every episode; issue 27's agents must not hit a limit)."""
@@ -274,6 +279,13 @@ class RunConfig:
                 and 0.0 <= self.torque_limit_termination <= 1.0):
             raise ValueError(f"torque_limit_termination={self.torque_limit_termination!r} must be a probability in "
                              "[0, 1] (0: off)")
+        if isinstance(self.torque_limit_termination_start, bool) \
+                or not isinstance(self.torque_limit_termination_start, int) or self.torque_limit_termination_start < 0:
+            raise ValueError(f"torque_limit_termination_start={self.torque_limit_termination_start!r} must be an "
+                             "agent step >= 0 (0: from the start)")
+        if self.torque_limit_termination_start and not self.torque_limit_termination:
+            raise ValueError(f"torque_limit_termination_start={self.torque_limit_termination_start} needs "
+                             "torque_limit_termination > 0 (the probability that starts acting then)")
         if "torque_limit_termination" in self.task_kwargs:  # the evaluations would end their episodes too
             raise ValueError("task_kwargs torque_limit_termination: set the run's torque_limit_termination "
                              "(--torque_limit_termination), which acts on the training environments only")
@@ -352,7 +364,8 @@ LEARNER_FIELDS = tuple(f.name for f in dataclasses.fields(LearnerConfig))
 RUN_FIELDS = tuple(f.name for f in dataclasses.fields(RunConfig) if f.name != "learner")
 #: Fields that define what a run learns: on --resume a different value is an error (the rest may change).
 IDENTITY_FIELDS = ("task", "seed", "task_kwargs", "environment_kwargs",
-                   "train_physics_timestep", "treadmill_share", "torque_limit_termination") + LEARNER_FIELDS
+                   "train_physics_timestep", "treadmill_share", "torque_limit_termination",
+                   "torque_limit_termination_start") + LEARNER_FIELDS
 
 
 def _plain(value):

@@ -2,7 +2,8 @@
 
 One row per finished training episode (kind=episode: `metrics.EPISODE_KEYS`, plus `terminated`), per block of
 gradient steps (kind=update: the learner's `LOG_KEYS` and the loop's timings), per evaluation (kind=eval: the means
-of `metrics.EPISODE_KEYS` over its episodes) and per resume (kind=resume). A blank cell is a value the row kind does
+of `metrics.EPISODE_KEYS` over its episodes), per resume (kind=resume) and where --torque_limit_termination_start
+turns the torque-limit termination on (kind=cat_start). A blank cell is a value the row kind does
 not have, or an undefined CoT (the robot did not move forward).
 """
 

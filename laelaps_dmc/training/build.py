@@ -15,14 +15,15 @@ from laelaps_dmc.training.logdir import CHECKPOINT_FILE, CONFIG_FILE, REPLAY_DIR
 from laelaps_dmc.training.run import Run
 
 
-def env_arguments(cfg: RunConfig, training: bool = False, terrain_level: Optional[float] = None) -> Dict[str, Any]:
+def env_arguments(cfg: RunConfig, training: bool = False, terrain_level: Optional[float] = None,
+                  step: Optional[int] = None) -> Dict[str, Any]:
     """`torchrl_env.make_env` keyword arguments of the run: task and environment kwargs, the action prior [m] and,
     with --prior_box, the agent's narrowed action box ([lower, upper], physical units).
 
     training: those of the training environments, at --train_physics_timestep when it is set (the evaluation
-    environment always runs at the task's own step)."""
+    environment always runs at the task's own step); `step` as in `training_task_kwargs`."""
     from laelaps_dmc.learning import action_prior
-    task_kwargs = training_task_kwargs(cfg, terrain_level) if training else evaluation_task_kwargs(cfg)
+    task_kwargs = training_task_kwargs(cfg, terrain_level, step) if training else evaluation_task_kwargs(cfg)
     try:
         task = suite.build_task(cfg.task, **task_kwargs)
     except (TypeError, ValueError) as e:
@@ -54,18 +55,26 @@ def env_arguments(cfg: RunConfig, training: bool = False, terrain_level: Optiona
             "treadmill_share": float(cfg.treadmill_share), "prior_map": cfg.learner.prior_map}
 
 
-def training_task_kwargs(cfg: RunConfig, terrain_level: Optional[float] = None) -> Dict[str, Any]:
+def training_task_kwargs(cfg: RunConfig, terrain_level: Optional[float] = None,
+                         step: Optional[int] = None) -> Dict[str, Any]:
     """The task kwargs of the training environments: the run's, with --train_physics_timestep [s] and
-    --torque_limit_termination when set, and on the terrain curriculum the level a resumed run had reached
-    (`terrain_level`)."""
+    --torque_limit_termination when set (at agent step `step`, once it is at --torque_limit_termination_start;
+    None: as the run ends, i.e. on whenever it is set), and on the terrain curriculum the level a resumed run had
+    reached (`terrain_level`)."""
     kwargs = dict(cfg.task_kwargs)
-    if cfg.torque_limit_termination:
+    if cat_active(cfg, step):
         kwargs["torque_limit_termination"] = float(cfg.torque_limit_termination)
     if cfg.train_physics_timestep:
         kwargs["physics_timestep"] = float(cfg.train_physics_timestep)
     if terrain_level is not None and cfg.task in suite.CURRICULUM_TASKS:
         kwargs["terrain_start_level"] = float(terrain_level)
     return kwargs
+
+
+def cat_active(cfg: RunConfig, step: Optional[int]) -> bool:
+    """Whether --torque_limit_termination acts on the training environments at agent step `step` (None: at the end
+    of the run)."""
+    return bool(cfg.torque_limit_termination) and (step is None or step >= cfg.torque_limit_termination_start)
 
 
 #: What the evaluations of a curriculum task (`suite.CURRICULUM_TASKS`) hold fixed: every condition at the hardest
@@ -125,9 +134,12 @@ def make_collector(run: Run):
     """The collector of the training envs, acting with the run's policy from its current step on."""
     from laelaps_dmc.learning import agent as agent_lib
     cfg, counters = run.cfg, run.counters
-    env_kwargs = env_arguments(cfg, training=True, terrain_level=run.stats.get("terrain_level"))
-    # Seeds of the collector envs differ per resume so a resumed run does not replay the same episodes.
-    seed = cfg.seed + 1000 * counters["resumes"]
+    env_kwargs = env_arguments(cfg, training=True, terrain_level=run.stats.get("terrain_level"),
+                               step=counters["step"])
+    # Seeds of the collector envs differ per resume so a resumed run does not replay the same episodes, and so do
+    # those of a collector rebuilt when --torque_limit_termination starts acting.
+    seed = cfg.seed + 1000 * counters["resumes"] + 500 * int(cat_active(cfg, counters["step"]) and
+                                                            cfg.torque_limit_termination_start > 0)
     random_frames = max(0, cfg.learner.learning_starts - counters["step"])
     if cfg.backend == "mjx":
         try:

@@ -21,7 +21,7 @@ _LOWER_BOUNDS = {"total_steps": 1, "num_workers": 1, "frames_per_batch": 1, "eva
                  "checkpoint_every": 1, "torch_threads": 0, "buffer_size": 1, "batch_size": 1, "learning_starts": 0,
                  "lr": 0.0, "actor_lr": 0.0, "utd_ratio": 0.0, "alpha_init": 0.0, "eval_every_seconds": 0.0,
                  "max_train_seconds": 0.0, "num_envs": 1, "keep_best_max_yaw": 0.0,
-                 "torque_limit_termination": 0.0}
+                 "torque_limit_termination": 0.0, "torque_limit_termination_start": 0}
 _ENUMS = {"task": TASKS, "activation": ("relu", "tanh", "elu"), "preset": ("",) + tuple(config_lib.PRESETS),
           "backend": config_lib.BACKENDS, "keep_best": config_lib.KEEP_BEST, "prior_map": PRIOR_MAPS}
 _JSON_FIELDS = ("task_kwargs", "environment_kwargs")

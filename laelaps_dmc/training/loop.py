@@ -18,7 +18,7 @@ import torch
 from laelaps_dmc import cli
 from laelaps_dmc.config import RunConfig
 from laelaps_dmc.learning import checkpoints
-from laelaps_dmc.training.build import build_run, env_arguments, make_collector
+from laelaps_dmc.training.build import build_run, cat_active, env_arguments, make_collector
 from laelaps_dmc.training.logdir import BEST_POLICY_FILE, CHECKPOINT_FILE, resolve_logdir
 from laelaps_dmc.training.run import Run, write_transfer_gap
 
@@ -181,6 +181,7 @@ def _loop(run: Run) -> bool:
     cfg, counters = run.cfg, run.counters
     learning_starts = cfg.learner.learning_starts
     collector = make_collector(run)
+    cat_on = cat_active(cfg, counters["step"])
     pbar = _progress_bar(run)
     t_start, step_start = time.time(), counters["step"]
     timing = {"collect": 0.0, "learn": 0.0}  # seconds waiting for batches / in gradient steps + weight sync
@@ -226,6 +227,13 @@ def _loop(run: Run) -> bool:
                     next_ckpt = every(cfg.checkpoint_every)
                 if finished or stop.requested:
                     break
+                if not cat_on and cat_active(cfg, counters["step"]):
+                    # --torque_limit_termination_start reached: the training environments from here on end an
+                    # episode at a torque limit; the replay buffer keeps what came before.
+                    collector.shutdown()
+                    collector = make_collector(run)
+                    batches, cat_on = iter(collector), True
+                    run._log("cat_start", buffer_size=len(run.rb))
     finally:
         collector.shutdown()
         if pbar is not None:
