@@ -35,13 +35,23 @@ EVAL_EVERY=${EVAL_EVERY:-2000}
 MAX_TRAIN_SECONDS=${MAX_TRAIN_SECONDS:-0}
 # Further train flags, after the recipe's own so they win (e.g. TRAIN_ARGS="--target_entropy -24 --actor_lr 1e-4").
 TRAIN_ARGS=${TRAIN_ARGS:-}
+# A snapshot folder of benchmarks/run_snapshot.sh (e.g. benchmarks/results/terrain_runs/<recipe>): a seed that DIR
+# does not hold yet but the snapshot does is copied in and resumed without its replay buffer
+# (--resume_without_replay), so a run longer than a session goes on on the next machine.
+SNAPSHOT=${SNAPSHOT:-}
 cd "$(dirname "$0")/.."
 export MUJOCO_GL=${MUJOCO_GL:-egl}
 mkdir -p "$DIR"  # the seeds' logs sit beside their run directories
 for seed in $SEEDS; do
   D="$DIR/terrain_seed$seed"
   RESUME=""
-  [ -f "$D/checkpoint.pt" ] && RESUME="--resume"
+  if [ ! -f "$D/checkpoint.pt" ] && [ -n "$SNAPSHOT" ] && [ -f "$SNAPSHOT/terrain_seed$seed/checkpoint.pt" ]; then
+    mkdir -p "$D" && cp -r "$SNAPSHOT/terrain_seed$seed/." "$D/"
+    RESUME="--resume --resume_without_replay"
+    echo "seed $seed: copied from the snapshot $SNAPSHOT; resuming without its replay buffer"
+  elif [ -f "$D/checkpoint.pt" ]; then
+    RESUME="--resume"
+  fi
   LOG="$DIR/terrain_seed$seed.log"
   python -m laelaps_dmc.train --task "$TASK" --seed "$seed" --logdir "$D" --total_steps "$STEPS" \
       --task_kwargs "$KWARGS" --preset sample_efficient --prior_weight 0.1 \

@@ -3,6 +3,7 @@ r"""Trains a learner (SAC by default, the paper's settings) on a Laelaps trottin
     python -m laelaps_dmc.train                                    # trot_energy, SAC, the paper's settings
     python -m laelaps_dmc.train --task trot --seed 1 --logdir runs/trot_s1
     python -m laelaps_dmc.train --logdir runs/trot_s1 --resume     # continue a killed run
+    python -m laelaps_dmc.train --logdir runs/trot_s1 --resume --resume_without_replay   # ... whose replay_buffer/ is gone
 
 Every flag is a field of `laelaps_dmc.config.RunConfig` or `LearnerConfig`, with the field's docstring as its help.
 --resume warns in one line when config.json's mujoco / dm-control versions are not the installed ones.
@@ -60,7 +61,7 @@ def define_flags(fv: flags.FlagValues = flags.FLAGS) -> None:
 def run(f: flags.FlagValues):
     """The tool on parsed flag values `f`."""
     cfg, explicit = config_from_flags(f)
-    train(cfg, resume=f.resume, explicit=explicit)
+    train(cfg, resume=f.resume, explicit=explicit, without_replay=f.resume_without_replay)
 
 
 if __name__ == "__main__":

@@ -162,6 +162,58 @@ def test_a_best_policy_ahead_of_the_checkpoint_survives_a_resume(tiny_run, tmp_p
     assert torch.load(os.path.join(copy, "checkpoint.pt"), weights_only=True)["stats"]["best_eval"]["score"] == 1e9
 
 
+def test_a_run_whose_replay_buffer_is_gone_resumes_and_refills_it_first(tiny_run, tmp_path):
+    """A run carried to another machine without replay_buffer/: plain --resume says what to do, and
+    --resume_without_replay goes on from the checkpoint's step with an empty buffer, taking no gradient step until
+    the restored policy has put max(learning_starts 50, batch_size 256) rows in it; the skipped steps are not made
+    up afterwards."""
+    logdir, _ = tiny_run
+    copy = str(tmp_path / "copy")
+    shutil.copytree(logdir, copy)
+    refused = _run("--logdir", copy, "--resume", "--resume_without_replay", "--total_steps", "400")
+    assert refused.returncode != 0 and "still holds a replay buffer" in refused.stderr + refused.stdout
+    shutil.rmtree(os.path.join(copy, train.REPLAY_DIR))
+    plain = _run("--logdir", copy, "--resume", "--total_steps", "400")
+    assert plain.returncode != 0 and "--resume_without_replay" in plain.stderr + plain.stdout
+    assert "Traceback" not in plain.stderr
+    before = torch.load(os.path.join(copy, "checkpoint.pt"), weights_only=True)["counters"]
+    proc = _run("--logdir", copy, "--resume", "--resume_without_replay", "--total_steps", "400", "--eval_every", "0")
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert "refills 256 rows" in proc.stdout
+    rows = [r for r in _rows(copy) if int(r["step"]) > before["step"] or r["kind"] == "resume"]
+    assert [int(r["buffer_size"]) for r in rows if r["kind"] == "resume"][-1] == 0
+    updates = [int(r["step"]) for r in rows if r["kind"] == "update" and int(r["step"]) > before["step"]]
+    assert updates and min(updates) >= before["step"] + 256
+    counters = torch.load(os.path.join(copy, "checkpoint.pt"), weights_only=True)["counters"]
+    assert counters["step"] == 400 and counters["refill_rows"] == 0
+    assert counters["skipped_updates"] > 0
+    # On the new machine the run now has a buffer of its own again: a later kill resumes with --resume alone.
+    again = _run("--logdir", copy, "--resume", "--total_steps", "420", "--eval_every", "0")
+    assert again.returncode == 0, again.stderr[-3000:]
+    # The updates after the refill keep the one-per-step schedule instead of taking the skipped ones at once.
+    assert counters["updates"] - before["updates"] <= 400 - before["step"] - 256 + 10
+
+
+def test_run_snapshot_carries_a_run_without_its_replay_buffer(tiny_run, tmp_path):
+    """benchmarks/run_snapshot.sh: what a run needs to go on elsewhere (checkpoint, config, metrics, actors), not the
+    replay buffer; a folder without a run is a clear error."""
+    logdir, _ = tiny_run
+    script = os.path.join(os.path.dirname(__file__), "..", "benchmarks", "run_snapshot.sh")
+    runs = tmp_path / "runs"
+    runs.mkdir()
+    shutil.copytree(logdir, runs / "terrain_seed0")
+    proc = subprocess.run(["bash", script, str(runs), str(tmp_path / "snap")], capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    got = set(os.listdir(tmp_path / "snap" / "terrain_seed0"))
+    assert {"checkpoint.pt", "config.json", "metrics.csv", "policy.pt", "eval_actors"} <= got
+    assert train.REPLAY_DIR not in got and not [name for name in got if name.endswith(".tmp")]
+    assert sorted(os.listdir(tmp_path / "snap" / "terrain_seed0" / "eval_actors")) == \
+        sorted(os.listdir(os.path.join(logdir, "eval_actors")))
+    empty = subprocess.run(["bash", script, str(tmp_path / "snap" / "terrain_seed0"), str(tmp_path / "x")],
+                           capture_output=True, text=True)
+    assert empty.returncode != 0 and "no training run" in empty.stderr
+
+
 def test_evaluation_score_ranks_by_the_chosen_criterion():
     full = {"return": 120.0, "cost_of_transport": 0.95, "success": 1.0}
     cheaper_but_short = {"return": 90.0, "cost_of_transport": 0.60, "success": 0.8}

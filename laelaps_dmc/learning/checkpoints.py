@@ -146,7 +146,8 @@ def restore_replay(rb, state, scratch_dir: str):
             data = TensorDict.load_memmap(scratch_dir)
         except Exception as e:
             raise CheckpointError(f"cannot open the replay buffer files in {scratch_dir} that the checkpoint refers to "
-                             f"({type(e).__name__}: {e})") from None
+                             f"({type(e).__name__}: {e}); if they are gone, add --resume_without_replay to go on "
+                             "with an empty buffer") from None
         if data.batch_size[:1] != torch.Size([state["capacity"]]) or sorted(_flat_keys(data)) != list(state["keys"]):
             raise CheckpointError(f"the replay buffer files in {scratch_dir} do not match the checkpoint (shape "
                              f"{tuple(data.batch_size)}, keys {sorted(_flat_keys(data))})")

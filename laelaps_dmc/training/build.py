@@ -91,8 +91,9 @@ def evaluation_task_kwargs(cfg: RunConfig) -> Dict[str, Any]:
     return kwargs
 
 
-def build_run(cfg: RunConfig, ckpt, saved_json) -> Run:
-    """The eval env, learner, replay buffer, log and `Run` of a (fresh or resumed) run."""
+def build_run(cfg: RunConfig, ckpt, saved_json, without_replay: bool = False) -> Run:
+    """The eval env, learner, replay buffer, log and `Run` of a (fresh or resumed) run; `without_replay`: resumed
+    with an empty replay buffer (`Run.restore`)."""
     from laelaps_dmc.learning import agent as agent_lib, learners, run_log, torchrl_env
     env_kwargs = env_arguments(cfg)
     env_arguments(cfg, training=True)  # a bad --train_physics_timestep fails here, before anything is written
@@ -112,20 +113,24 @@ def build_run(cfg: RunConfig, ckpt, saved_json) -> Run:
                                      action_dim=env_info["action_dim"])
     learner = learners.make_learner(cfg.learner, eval_env, cfg.device)
     replay = agent_lib.make_replay_buffer(cfg.learner.buffer_size, cfg.learner.batch_size,
-                                          scratch_dir=os.path.join(cfg.logdir, REPLAY_DIR), existing=ckpt is not None)
+                                          scratch_dir=os.path.join(cfg.logdir, REPLAY_DIR),
+                                          existing=ckpt is not None and not without_replay)
     config_json = provenance(cfg, saved_json, learner, env_info)
     resume_step = int(ckpt["counters"]["step"]) if ckpt is not None else None
     os.makedirs(cfg.logdir, exist_ok=True)
     log = run_log.MetricsLog(cfg.logdir, run_log.csv_columns(learner.LOG_KEYS), resume_step=resume_step)
     run = Run(cfg, learner, replay, eval_env, env_info, config_json, log)
     if ckpt is not None:
-        run.restore(ckpt)
+        run.restore(ckpt, without_replay=without_replay)
         config_json["resumes"].append({"step": resume_step, "time": time.strftime("%Y-%m-%dT%H:%M:%SZ",
                                                                                    time.gmtime()),
                                        "git": config_json["git"]})
         run._log("resume", buffer_size=len(replay))
         print(f"resumed {cfg.logdir} at step {resume_step} ({run.counters['updates']} updates, replay buffer "
               f"{len(replay)} rows)", flush=True)
+        if without_replay:
+            print(f"without its replay buffer: the restored policy refills {run.counters['refill_rows']} rows "
+                  "before the updates go on", flush=True)
     checkpoints.write_json(run.path(CONFIG_FILE), config_json)
     return run
 

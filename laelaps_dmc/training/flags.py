@@ -59,6 +59,11 @@ def define_flags(fv: flags.FlagValues = flags.FLAGS) -> None:
             flags.DEFINE_string(name, default, doc, flag_values=fv)
     flags.DEFINE_bool("resume", False, "Continue the run in --logdir from its checkpoint.pt; fails if there is none.",
                       flag_values=fv)
+    flags.DEFINE_bool("resume_without_replay", False,
+                      "With --resume, for a run whose replay_buffer/ is gone (carried to another machine by its "
+                      "checkpoint.pt, config.json and metrics.csv): restore the learner, counters, curriculum level "
+                      "and best actor, start the replay buffer empty and take no gradient step until the restored "
+                      "policy has refilled max(learning_starts, batch_size) rows.", flag_values=fv)
 
 
 def config_from_flags(fv: flags.FlagValues = flags.FLAGS):

@@ -19,7 +19,7 @@ from laelaps_dmc import cli
 from laelaps_dmc.config import RunConfig
 from laelaps_dmc.learning import checkpoints
 from laelaps_dmc.training.build import build_run, cat_active, env_arguments, make_collector
-from laelaps_dmc.training.logdir import BEST_POLICY_FILE, CHECKPOINT_FILE, resolve_logdir
+from laelaps_dmc.training.logdir import BEST_POLICY_FILE, CHECKPOINT_FILE, REPLAY_DIR, resolve_logdir
 from laelaps_dmc.training.run import Run, write_transfer_gap
 
 
@@ -44,9 +44,20 @@ def _seed_everything(seed: int):
     random.seed(seed)
 
 
-def train(cfg: RunConfig, resume: bool = False, explicit: Sequence[str] = ()) -> Dict[str, Any]:
-    """Runs (or resumes) training as configured; returns the final counters and last evaluation."""
+def train(cfg: RunConfig, resume: bool = False, explicit: Sequence[str] = (),
+          without_replay: bool = False) -> Dict[str, Any]:
+    """Runs (or resumes) training as configured; returns the final counters and last evaluation.
+
+    without_replay (with `resume`): the run's replay_buffer/ is gone, e.g. a run carried to a new machine by its
+    checkpoint.pt alone; it goes on with an empty buffer that the restored policy refills first (`Run.restore`)."""
+    if without_replay and not resume:
+        raise cli.FlagError("--resume_without_replay continues a run: pass it with --resume")
     cfg, saved_json = resolve_logdir(cfg, resume, set(explicit))
+    if without_replay:
+        replay_dir = os.path.join(cfg.logdir, REPLAY_DIR)
+        if os.path.isdir(replay_dir) and os.listdir(replay_dir):
+            raise cli.FlagError(f"--resume_without_replay: {replay_dir} still holds a replay buffer; resume with "
+                                "--resume alone, or move that folder away to start the buffer empty")
     _check_device(cfg.device)
     ckpt = checkpoints.load_checkpoint(os.path.join(cfg.logdir, CHECKPOINT_FILE)) if resume else None
     if ckpt is not None:
@@ -55,7 +66,9 @@ def train(cfg: RunConfig, resume: bool = False, explicit: Sequence[str] = ()) ->
         torch.set_num_threads(cfg.torch_threads)
     _seed_everything(cfg.seed)
     _quiet_libraries()
-    run = build_run(cfg, ckpt, saved_json)
+    run = build_run(cfg, ckpt, saved_json, without_replay=without_replay)
+    if without_replay:  # the checkpoint now describes the empty buffer: a kill before the next one resumes plainly
+        run.checkpoint()
     if run.counters["step"] >= cfg.total_steps or _TrainClock(run.counters).over(cfg.max_train_seconds):
         reason = (f"step {run.counters['step']} >= --total_steps {cfg.total_steps}"
                   if run.counters["step"] >= cfg.total_steps
@@ -203,7 +216,13 @@ def _loop(run: Run) -> bool:
                 n = run.add_batch(batch.reshape(-1))
                 # SB3 trains after every step once num_timesteps > learning_starts: utd gradient steps per step.
                 n_updates = int(round(max(0, counters["step"] - learning_starts) * cfg.learner.utd_ratio)) \
-                    - counters["updates"]
+                    - counters["updates"] - counters["skipped_updates"]
+                if counters["refill_rows"]:  # resumed without its replay buffer: no updates on a few rows
+                    if len(run.rb) < counters["refill_rows"]:
+                        counters["skipped_updates"] += max(0, n_updates)
+                        n_updates = 0
+                    else:
+                        counters["refill_rows"] = 0
                 if n_updates > 0:
                     t0 = time.perf_counter()
                     losses = run.learn(n_updates)

@@ -27,21 +27,32 @@ class Run:
     def __init__(self, cfg: RunConfig, learner, replay, eval_env, env_info: Dict[str, Any], config_json, log):
         self.cfg, self.learner, self.rb, self.eval_env, self.env_info = cfg, learner, replay, eval_env, env_info
         self.config_json, self.log = config_json, log
-        self.counters = {"step": 0, "updates": 0, "episodes": 0, "batches": 0, "resumes": 0, "train_seconds": 0.0}
+        # skipped_updates: the gradient steps a resume without its replay buffer did not take while the buffer
+        # refilled (up to refill_rows rows), so the update schedule does not make them up at once afterwards.
+        self.counters = {"step": 0, "updates": 0, "episodes": 0, "batches": 0, "resumes": 0, "train_seconds": 0.0,
+                         "skipped_updates": 0, "refill_rows": 0}
         self.stats: Dict[str, Any] = {"last_episode": {}, "last_eval": {}, "last_losses": {}}
         self.undo_window = cfg.checkpoint_every + cfg.frames_per_batch
 
     def path(self, name):
         return os.path.join(self.cfg.logdir, name)
 
-    def restore(self, ckpt):
+    def restore(self, ckpt, without_replay: bool = False):
+        """The checkpoint's learner, counters, stats, replay buffer and RNG states.
+
+        without_replay: the buffer's files are gone (a run carried to another machine by its checkpoint.pt alone):
+        the buffer starts empty and the updates wait until the restored policy has refilled it with
+        max(learning_starts, batch_size) rows."""
         self.learner.load_state_dict(ckpt["learner"])
         self.counters.update({k: (float(v) if k == "train_seconds" else int(v)) for k, v in ckpt["counters"].items()})
         self.stats.update(ckpt.get("stats", {}))
-        checkpoints.restore_replay(self.rb, ckpt["replay"], self.path(REPLAY_DIR))
-        if len(self.rb) != int(ckpt["replay"]["len"]):
-            raise CheckpointError(f"replay buffer restored with {len(self.rb)} rows, the checkpoint says "
-                                  f"{ckpt['replay']['len']}")
+        if without_replay:
+            self.counters["refill_rows"] = max(self.cfg.learner.learning_starts, self.cfg.learner.batch_size)
+        else:
+            checkpoints.restore_replay(self.rb, ckpt["replay"], self.path(REPLAY_DIR))
+            if len(self.rb) != int(ckpt["replay"]["len"]):
+                raise CheckpointError(f"replay buffer restored with {len(self.rb)} rows, the checkpoint says "
+                                      f"{ckpt['replay']['len']}")
         checkpoints.set_rng_state(ckpt["rng"])
         self.counters["resumes"] += 1
         # A kill between writing best_policy.pt and the next checkpoint leaves the file ahead of the checkpoint:
