@@ -20,7 +20,8 @@
 # W_TORQUE=2 adds the torque-limit cost (task argument w_torque_limit, BUILD_NOTES "Reward, energy and CoT") and
 # _torque2 to the name. KV_HIP_MAX=45 caps the hips' Kv in the action at 45 N m s/rad (task argument gain_upper: the
 # hip damping under which the gait-plus-gains never meets its torque limit at liftoff, BUILD_NOTES "Where the hips
-# hit their limit") and adds _kvhip45 to the name. KEEP_NO_LIMIT=1 keeps only an evaluation in which no motor sat at its
+# hit their limit") and adds _kvhip45 to the name. SWING_KV_HIP_MAX=45 (with PHASE=1) caps the swing set's hip Kv
+# alone (task argument swing_gain_upper: the stance keeps its damping) and adds _swingkv45 after _phase. KEEP_NO_LIMIT=1 keeps only an evaluation in which no motor sat at its
 # torque limit after the first gait cycle (--keep_best_no_torque_limit) and adds _keepnolimit to the name. CAT=0.5
 # ends a training episode at a step with a motor at its torque limit with probability 0.5 (--torque_limit_termination:
 # constraints as terminations, the evaluations untouched) and adds _cat0.5 to the name. CAT_START=6000 turns CaT on
@@ -109,6 +110,11 @@ fi
 if [ "${PHASE:-0}" = "1" ]; then
   KW+=("\"phase_gains\": true")
   PRIOR_TAG="${PRIOR_TAG}_phase"
+fi
+SWING_KV_HIP_MAX=${SWING_KV_HIP_MAX:-0}
+if [ "$SWING_KV_HIP_MAX" != "0" ]; then
+  KW+=("\"swing_gain_upper\": [5000, $SWING_KV_HIP_MAX, 5000, 180]")
+  PRIOR_TAG="${PRIOR_TAG}_swingkv$SWING_KV_HIP_MAX"
 fi
 TASK_KWARGS="{$(IFS=,; echo "${KW[*]}")}"
 D="$DIR/${TASK}${PRIOR_TAG}_held"

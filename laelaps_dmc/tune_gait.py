@@ -112,12 +112,14 @@ def _bounds(space: str, gains: int, gain_upper=None):
     n, sets = len(SPACES[space]), int(gains)
     lo, hi = np.tile(ACTION_LOWER_PER_LEG, n), np.tile(ACTION_UPPER_PER_LEG, n)
     upper = GAIN_UPPER if gain_upper is None else np.asarray(gain_upper, float)
-    return np.concatenate([lo, np.tile(GAIN_LOWER, sets)]), np.concatenate([hi, np.tile(upper, sets)])
+    upper = upper if len(upper) == 4 * sets else np.tile(upper, sets)  # one box for every set, or one per set
+    return np.concatenate([lo, np.tile(GAIN_LOWER, sets)]), np.concatenate([hi, upper])
 
 
 def to_unit(params: np.ndarray, space: str, gains: int = 0, gain_upper=None) -> np.ndarray:
     """Physical [m; gains in N m/rad, N m s/rad] -> the [0, 1] coordinates CMA-ES works in (per action bound; the
-    gains' upper edges `gain_upper`, the task argument, where the task has it; `gains` gain sets, 0-2)."""
+    gains' upper edges `gain_upper`, the task argument, where the task has it, or one 4-number box per set;
+    `gains` gain sets, 0-2)."""
     lo, hi = _bounds(space, gains, gain_upper)
     return (np.asarray(params, float) - lo) / (hi - lo)
 
@@ -300,7 +302,11 @@ def search(config: Dict, log: EvaluationLog, output: str, num_workers: int = 1, 
     from tqdm.auto import tqdm
 
     space, gains = config["space"], len(config.get("start_gains", [])) // 4  # gain sets: 0, 1, or 2 (phase_gains)
-    upper = (config.get("task_kwargs") or {}).get("gain_upper")  # the task's narrower gain box: the search's too
+    task_kwargs = config.get("task_kwargs") or {}
+    upper = task_kwargs.get("gain_upper")  # the task's narrower gain box: the search's too
+    if gains == 2 and task_kwargs.get("swing_gain_upper") is not None:  # and the swing set's own
+        upper = np.concatenate([GAIN_UPPER if upper is None else np.asarray(upper, float),
+                                np.asarray(task_kwargs["swing_gain_upper"], float)])
     start = np.clip(to_unit(np.concatenate([np.tile(config["start"], len(SPACES[space])),
                                             config.get("start_gains", [])]), space, gains, upper), 0.0, 1.0)
     # cma reads seed 0 as "seed from the clock": shift by one so every --seed is reproducible.

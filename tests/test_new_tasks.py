@@ -9,7 +9,7 @@ from torchrl.envs.utils import check_env_specs
 
 from laelaps_dmc.env import arenas, scene
 from laelaps_dmc.control import controller, energy
-from laelaps_dmc import suite
+from laelaps_dmc import suite, tune_gait
 from laelaps_dmc.learning.torchrl_env import make_env
 
 NEW_TASKS = ("trot_energy_gains", "slope_trot_energy", "rough_trot_energy")
@@ -161,6 +161,26 @@ def test_gain_upper_narrows_the_gains_the_action_can_command():
     assert free.task.metrics["step_kv_hip"] == 80.0
 
 
+def test_swing_gain_upper_bounds_the_swing_set_alone():
+    """With phase_gains, swing_gain_upper caps the swing set (e.g. the hips' Kv at 45, under which they never meet
+    their limit at liftoff) and leaves the stance set its box: the spec says it and a larger swing command acts at
+    the cap."""
+    env = _env("trot_cot_gains", phase_gains=True, swing_gain_upper=[5000, 45, 5000, 180])
+    spec = env.action_spec()
+    np.testing.assert_array_equal(spec.maximum[12:16], controller.GAIN_UPPER)
+    np.testing.assert_array_equal(spec.maximum[16:], [5000, 45, 5000, 180])
+    action = env.task.nominal_action
+    action[12:] = [2000.0, 80.0, 2000.0, 60.0] * 2
+    env.step(action)
+    np.testing.assert_array_equal(env.task.controller.kv, controller.per_actuator((80.0, 60.0)))
+    np.testing.assert_array_equal(env.task.controller.kv_swing, controller.per_actuator((45.0, 60.0)))
+    assert env.task.config.to_kwargs()["swing_gain_upper"] == [5000.0, 45.0, 5000.0, 180.0]
+    # A tune_gait search over both sets spans each set's own box.
+    top = tune_gait.from_unit(np.ones(11), "same", gains=2,
+                              gain_upper=np.concatenate([controller.GAIN_UPPER, [5000, 45, 5000, 180]]))
+    np.testing.assert_allclose(top[3:], np.concatenate([controller.GAIN_UPPER, [5000, 45, 5000, 180]]))
+
+
 def test_a_blended_step_change_ramps_the_gains_and_keeps_a_constant_gait_exact():
     # A constant action under action_blend is the unblended trajectory, bit for bit.
     blended, plain = _env("trot_energy_gains", action_blend=0.1), _env("trot_energy_gains")
@@ -301,6 +321,9 @@ def test_rough_ground_fall_test_reads_the_local_height():
     ("trot_energy_gains", {"gain_upper": [5000, 20, 5000, 180]}, r"gain_upper=.* each above \[600.0, 20.0"),
     ("trot_energy_gains", {"gain_upper": "45"}, r"gain_upper='45' must be 4 numbers"),
     ("trot_energy", {"gain_upper": [5000, 45, 5000, 180]}, r"gain_upper=.* this action has no gains"),
+    ("trot_energy_gains", {"swing_gain_upper": [5000, 45, 5000, 180]}, r"swing_gain_upper=.* set phase_gains true"),
+    ("trot_energy_gains", {"phase_gains": True, "swing_gain_upper": [5000, 200, 5000, 180]},
+     r"swing_gain_upper=.* at most \[5000.0, 120.0"),
     ("trot_energy_gains", {"gains_in_action": False}, r"fixes \{'gains_in_action': True\}.*'trot_energy'"),
     ("trot_energy", {"gains_in_action": "yes"}, r"gains_in_action='yes' must be true or false"),
 ])

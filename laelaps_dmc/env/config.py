@@ -34,7 +34,7 @@ def _pair(name: str, value) -> Tuple[float, float]:
     return float(values[0]), float(values[1])
 
 
-def _gain_upper(value) -> Tuple[float, float, float, float]:
+def _gain_upper(value, name: str = "gain_upper") -> Tuple[float, float, float, float]:
     try:
         values = tuple(float(v) for v in value)
     except (TypeError, ValueError):
@@ -42,7 +42,7 @@ def _gain_upper(value) -> Tuple[float, float, float, float]:
     ok = len(values) == 4 and all(math.isfinite(v) and lo < v <= hi
                                   for v, lo, hi in zip(values, GAIN_LOWER, GAIN_UPPER))
     if not ok or isinstance(value, (str, bytes)):
-        raise ValueError(f"gain_upper={value!r} must be 4 numbers (hip Kp, hip Kv, knee Kp, knee Kv), each above "
+        raise ValueError(f"{name}={value!r} must be 4 numbers (hip Kp, hip Kv, knee Kp, knee Kv), each above "
                          f"{GAIN_LOWER.tolist()} and at most {GAIN_UPPER.tolist()} (controller.GAIN_LOWER / _UPPER)")
     return values
 
@@ -138,6 +138,11 @@ class TaskConfig:
     N m s/rad], each above `controller.GAIN_LOWER`'s and at most `controller.GAIN_UPPER`'s (None: the controller's
     box). A physical bound on what the learner may command, e.g. a hip Kv under which the hips never meet their
     torque limit at liftoff (BUILD_NOTES, "Where the hips hit their limit"). Only with gains_in_action."""
+    swing_gain_upper: Optional[Tuple[float, float, float, float]] = None
+    """With `phase_gains`: upper edges of the swing set alone, as `gain_upper` orders them (None: `gain_upper`'s).
+    The hips meet their torque limit at liftoff where the swing's hip Kv times the planner's velocity step there
+    exceeds it, while the stance's damping is where the CoT is bought (BUILD_NOTES, "Where the hips hit their limit":
+    never at Kv 45, at 55 already), so a learner may keep a stiff stance under a swing bound. Only with phase_gains."""
     phase_gains: bool = False
     """On a gains task: the action carries two sets of the four PV gains, the first for a leg in stance (eq. 5),
     the second for a leg in swing (eq. 4), each within the gain box (gain scheduling by the planner's phase; a
@@ -200,6 +205,11 @@ class TaskConfig:
             object.__setattr__(self, "gain_upper", _gain_upper(self.gain_upper))
         if not isinstance(self.phase_gains, bool):
             raise ValueError(f"TaskConfig.phase_gains={self.phase_gains!r} must be true or false")
+        if self.swing_gain_upper is not None:
+            object.__setattr__(self, "swing_gain_upper", _gain_upper(self.swing_gain_upper, "swing_gain_upper"))
+            if not self.phase_gains:
+                raise ValueError(f"swing_gain_upper={list(self.swing_gain_upper)} bounds the swing set of phase_gains "
+                                 "(a second set of gains for a leg in swing); set phase_gains true")
         if not isinstance(self.gains_in_action, bool):
             raise ValueError(f"TaskConfig.gains_in_action={self.gains_in_action!r} must be true or false")
         if not self.gains_in_action:
@@ -280,6 +290,8 @@ class TaskConfig:
         out["push_interval"] = list(self.push_interval)
         if self.gain_upper is not None:
             out["gain_upper"] = list(self.gain_upper)
+        if self.swing_gain_upper is not None:
+            out["swing_gain_upper"] = list(self.swing_gain_upper)
         return out
 
 

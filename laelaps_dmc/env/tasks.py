@@ -188,12 +188,14 @@ class Trot(composer.Task):
     def full_nominal_action(self) -> np.ndarray:
         """The nominal action with one (x0, y0, a) per leg: `controller.NOMINAL_LEG_ACTION` [m] on every leg; with
         `gains_in_action` the configured gains (`config.kp`, `config.kv`) follow, clipped to their box (twice with
-        `phase_gains`)."""
+        `phase_gains`, the swing's within `swing_gain_upper`)."""
         gait = np.tile(NOMINAL_LEG_ACTION, 4)
         if not self.gains_in_action:
             return gait
         gains = np.clip(self._configured_gains, GAIN_LOWER, self.gain_upper)
-        return np.concatenate([gait, gains] + ([gains] if self._config.phase_gains else []))
+        if not self._config.phase_gains:
+            return np.concatenate([gait, gains])
+        return np.concatenate([gait, gains, np.clip(self._configured_gains, GAIN_LOWER, self.swing_gain_upper)])
 
     @property
     def _configured_gains(self) -> np.ndarray:
@@ -205,13 +207,15 @@ class Trot(composer.Task):
     def action_layout(self):
         """(lower, upper, names) of the agent's action: one (x0, y0, a) per leg group (`config.leg_groups`; eq. 10's
         12 numbers by default); with `gains_in_action` the 4 gains follow within `controller.GAIN_LOWER` and
-        `gain_upper` (and with `phase_gains` the swing phase's 4)."""
+        `gain_upper` (and with `phase_gains` the swing phase's 4, within `swing_gain_upper`)."""
         lower, upper, names = group_layout(self._groups)
         if not self.gains_in_action:
             return lower, upper, names
-        sets = 2 if self._config.phase_gains else 1
-        return (np.concatenate([lower] + [GAIN_LOWER] * sets), np.concatenate([upper] + [self.gain_upper] * sets),
-                names + GAIN_NAMES + (SWING_GAIN_NAMES if sets == 2 else ()))
+        if not self._config.phase_gains:
+            return np.concatenate([lower, GAIN_LOWER]), np.concatenate([upper, self.gain_upper]), names + GAIN_NAMES
+        return (np.concatenate([lower, GAIN_LOWER, GAIN_LOWER]),
+                np.concatenate([upper, self.gain_upper, self.swing_gain_upper]),
+                names + GAIN_NAMES + SWING_GAIN_NAMES)
 
     @property
     def gains_in_action(self) -> bool:
@@ -222,6 +226,11 @@ class Trot(composer.Task):
     def gain_upper(self) -> np.ndarray:
         """The action's gains' upper edges: `config.gain_upper`, or `controller.GAIN_UPPER` without it."""
         return GAIN_UPPER if self._config.gain_upper is None else np.asarray(self._config.gain_upper)
+
+    @property
+    def swing_gain_upper(self) -> np.ndarray:
+        """The swing set's upper edges with `phase_gains`: `config.swing_gain_upper`, else `gain_upper`."""
+        return self.gain_upper if self._config.swing_gain_upper is None else np.asarray(self._config.swing_gain_upper)
 
     @property
     def metrics(self):
