@@ -21,7 +21,8 @@
 # _torque2 to the name. KV_HIP_MAX=45 caps the hips' Kv in the action at 45 N m s/rad (task argument gain_upper: the
 # hip damping under which the gait-plus-gains never meets its torque limit at liftoff, BUILD_NOTES "Where the hips
 # hit their limit") and adds _kvhip45 to the name. SWING_KV_HIP_MAX=45 (with PHASE=1) caps the swing set's hip Kv
-# alone (task argument swing_gain_upper: the stance keeps its damping) and adds _swingkv45 after _phase. KEEP_NO_LIMIT=1 keeps only an evaluation in which no motor sat at its
+# alone (task argument swing_gain_upper: the stance keeps its damping) and adds _swingkv45 after _phase;
+# SWING_KP_HIP_MAX=2144 caps the swing set's hip Kp the same way (_swingkp2144, before _swingkv). KEEP_NO_LIMIT=1 keeps only an evaluation in which no motor sat at its
 # torque limit after the first gait cycle (--keep_best_no_torque_limit) and adds _keepnolimit to the name. CAT=0.5
 # ends a training episode at a step with a motor at its torque limit with probability 0.5 (--torque_limit_termination:
 # constraints as terminations, the evaluations untouched) and adds _cat0.5 to the name. CAT_START=6000 turns CaT on
@@ -111,10 +112,13 @@ if [ "${PHASE:-0}" = "1" ]; then
   KW+=("\"phase_gains\": true")
   PRIOR_TAG="${PRIOR_TAG}_phase"
 fi
+SWING_KP_HIP_MAX=${SWING_KP_HIP_MAX:-0}
 SWING_KV_HIP_MAX=${SWING_KV_HIP_MAX:-0}
-if [ "$SWING_KV_HIP_MAX" != "0" ]; then
-  KW+=("\"swing_gain_upper\": [5000, $SWING_KV_HIP_MAX, 5000, 180]")
-  PRIOR_TAG="${PRIOR_TAG}_swingkv$SWING_KV_HIP_MAX"
+if [ "$SWING_KP_HIP_MAX" != "0" ] || [ "$SWING_KV_HIP_MAX" != "0" ]; then
+  SKP=5000; SKV=120
+  if [ "$SWING_KP_HIP_MAX" != "0" ]; then SKP=$SWING_KP_HIP_MAX; PRIOR_TAG="${PRIOR_TAG}_swingkp$SWING_KP_HIP_MAX"; fi
+  if [ "$SWING_KV_HIP_MAX" != "0" ]; then SKV=$SWING_KV_HIP_MAX; PRIOR_TAG="${PRIOR_TAG}_swingkv$SWING_KV_HIP_MAX"; fi
+  KW+=("\"swing_gain_upper\": [$SKP, $SKV, 5000, 180]")
 fi
 TASK_KWARGS="{$(IFS=,; echo "${KW[*]}")}"
 D="$DIR/${TASK}${PRIOR_TAG}_held"
