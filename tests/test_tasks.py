@@ -338,6 +338,24 @@ def test_the_torque_limit_cost_is_the_torque_beyond_the_soft_limit_over_the_step
     assert min(paid) < 0.0  # the start loads some motor beyond half its limit
 
 
+def test_the_limit_tick_cost_counts_the_ticks_at_a_torque_limit_after_the_first_gait_cycle():
+    """Each step pays w_limit_tick per 2 ms tick with a motor at its limit, counted as `torque_limit_share` counts
+    them: none in the first gait cycle (the standing start saturates every gait), and over the episode the cost is
+    -w times the share times the steady ticks."""
+    env = _env("trot_energy_gains", task_kwargs={"w_limit_tick": 0.5})
+    assert "reward_limit_ticks" in env.task.metric_keys
+    action = np.concatenate([env.task.nominal_action[:12], GAIN_UPPER])
+    paid = []
+    for step in range(8):
+        env.step(action)
+        paid.append(env.task.metrics["reward_limit_ticks"])
+    steady_ticks = 8 * env.task.config.ticks_per_step - env.task.config.steady_tick
+    assert paid[:2] == [0.0, 0.0]  # the first gait cycle, 1 s: two 0.5 s steps
+    assert sum(paid) == pytest.approx(-0.5 * env.task.metrics["torque_limit_share"] * steady_ticks, abs=1e-9)
+    assert sum(paid) < 0.0  # the stiffest gains meet a limit in the trot too
+    assert all(p == -0.5 * round(p / -0.5) for p in paid)  # whole ticks
+
+
 def test_with_a_speed_cap_each_step_earns_the_progress_of_the_capped_speed_at_most():
     """The nominal trot covers ~0.1 m per 0.5 s step; a 0.05 m/s cap pays 0.025 m of progress per step, the same
     steps uncapped pay each one's own, and the trot itself (the physics) is the same."""

@@ -31,6 +31,14 @@ With `w_torque_limit` > 0 (beyond the paper; 0 by default) every variant also pa
 over the step's 8 actuated joints, legged_gym's `torque_limits` term (`_reward_torque_limits`: the torque beyond
 a share of each motor's limit, summed over the joints, times its scale and dt), so that a learner sees the torque
 limit it would otherwise trade for energy (issue 27: a gains learner raises the damping until a hip clips).
+With `w_limit_tick` > 0 (beyond the paper; 0 by default) every variant also pays
+    rew_limit_ticks = -w_limit_tick n_limit
+where n_limit is the number of the step's 2 ms ticks after the first gait cycle at which an actuated joint's PV
+torque sits at its limit (the task's count behind `torque_limit_share`). It prices the clip itself, however short:
+the liftoff clip is one tick per leg, whose excess over 0.9 of a hip's 70.21 N m for 2 ms is at most 0.014 N m s,
+too little for `w_torque_limit`'s integral to outweigh the CoT it buys (issue 27), while a torque just under the
+limit costs nothing. Constraints as terminations (`torque_limit_termination`) end the episode on such a step
+instead, which left an exploring learner no whole episode (docs/results.md); this is its dense counterpart.
 With `w_action_rate` > 0 (beyond the paper; 0 by default) every variant also pays
     rew_action_rate = -w_action_rate sum_j ((a_j - a_prev,j) / (upper_j - lower_j))^2
 over the action's components, each change measured as a share of its box's width (so one weight prices a metre of
@@ -75,6 +83,8 @@ class StepRecord:
         step's action change against the previous step's as shares of the action box (dimensionless); 0 on an
         episode's first step and where no weight needs it.
       duration: the agent step's duration [s]; 0 where no `speed_cap` needs it.
+      limit_ticks: the step's 2 ms ticks after the first gait cycle at which an actuated joint's PV torque sits at
+        its limit (the count behind `torque_limit_share`).
     """
 
     e_act: float = 0.0
@@ -89,6 +99,7 @@ class StepRecord:
     torque_excess_integral: float = 0.0
     action_change_sq: float = 0.0
     duration: float = 0.0
+    limit_ticks: int = 0
 
     @property
     def e_tot(self) -> float:
@@ -117,6 +128,8 @@ class RewardWeights:
         saturates at the limit).
       w_action_rate: weight of the squared action change between agent steps, as shares of the action box
         [reward units] (beyond the paper; 0: no such term and no `action_rate` channel).
+      w_limit_tick: the cost of each tick of the step, after the first gait cycle, at which a motor sits at its
+        torque limit [reward units per tick] (beyond the paper; 0: no such term and no `limit_ticks` channel).
       speed_cap: the forward speed [m/s] above which a step's progress earns no more of rew_x (beyond the paper;
         0: no cap, eq. 8 as published).
     """
@@ -131,6 +144,7 @@ class RewardWeights:
     w_torque_limit: float = 0.0
     soft_torque_limit: float = 0.9
     w_action_rate: float = 0.0
+    w_limit_tick: float = 0.0
     speed_cap: float = 0.0
 
     def __post_init__(self):
@@ -164,7 +178,7 @@ def progress_terms(step: StepRecord, w: RewardWeights) -> Dict[str, float]:
 def penalty_terms(step: StepRecord, w: RewardWeights) -> Dict[str, float]:
     """The optional costs every variant pays (the module docstring), each present only where its weight is > 0:
     {"fall": -w_fall on the failing step, else 0; "torque_limit": -w_torque_limit * torque_excess_integral;
-    "action_rate": -w_action_rate * action_change_sq}."""
+    "action_rate": -w_action_rate * action_change_sq; "limit_ticks": -w_limit_tick * limit_ticks}."""
     terms = {}
     if w.w_fall > 0:
         terms["fall"] = -w.w_fall if step.failed else 0.0
@@ -172,6 +186,8 @@ def penalty_terms(step: StepRecord, w: RewardWeights) -> Dict[str, float]:
         terms["torque_limit"] = -w.w_torque_limit * step.torque_excess_integral
     if w.w_action_rate > 0:
         terms["action_rate"] = -w.w_action_rate * step.action_change_sq
+    if w.w_limit_tick > 0:
+        terms["limit_ticks"] = -w.w_limit_tick * step.limit_ticks
     return terms
 
 
@@ -239,5 +255,5 @@ def get(name: str) -> RewardFn:
 
 def channels(name: str, weights: RewardWeights = RewardWeights()) -> Tuple[str, ...]:
     """The channel names of reward `name` under `weights` (from one call on an all-zero step: the functions are
-    pure; a penalty weight > 0 adds its channel, `fall`, `torque_limit` or `action_rate`)."""
+    pure; a penalty weight > 0 adds its channel, `fall`, `torque_limit`, `action_rate` or `limit_ticks`)."""
     return tuple(get(name)(StepRecord(), weights)[1])

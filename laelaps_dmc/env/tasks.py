@@ -491,7 +491,8 @@ class Trot(composer.Task):
                                   abs_y_prev=abs(self._y_prev), abs_y_now=abs(y), dx_ep=dx_ep, failed=self._failed,
                                   weight=self._mass * energy_lib.GRAVITY,
                                   torque_excess_integral=self._torque_excess_integral(),
-                                  action_change_sq=self._action_change_sq, duration=self._config.control_timestep)
+                                  action_change_sq=self._action_change_sq, duration=self._config.control_timestep,
+                                  limit_ticks=limit_ticks)
         self._reward, channels = self._reward_fn(step, self._config.weights)
         self._metrics = types.MappingProxyType(self._step_metrics(physics, step, energy, channels, y))
 
