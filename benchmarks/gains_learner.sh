@@ -18,8 +18,8 @@
 # (${TASK}_blend0.1_no_clip_gait_local_held). MAX_YAW=0.1 keeps only an evaluation whose mean max |yaw| is at most
 # 0.1 rad (--keep_best_max_yaw: issue 27's agent must hold its heading) and adds _yaw0.1 to the sweep's name.
 # W_TORQUE=2 adds the torque-limit cost (task argument w_torque_limit, BUILD_NOTES "Reward, energy and CoT") and
-# _torque2 to the name. W_TICK=0.5 prices each 2 ms tick at a torque limit after the first gait cycle (task
-# argument w_limit_tick, the clip itself, however short) and adds _tick0.5. KV_HIP_MAX=45 caps the hips' Kv in the action at 45 N m s/rad (task argument gain_upper: the
+# _torque2 to the name. W_HIT=1 costs each step that meets a torque limit after the first gait cycle, however
+# briefly (task argument w_limit_hit: the liftoff's one-tick clip too) and adds _hit1. KV_HIP_MAX=45 caps the hips' Kv in the action at 45 N m s/rad (task argument gain_upper: the
 # hip damping under which the gait-plus-gains never meets its torque limit at liftoff, BUILD_NOTES "Where the hips
 # hit their limit") and adds _kvhip45 to the name. SWING_KV_HIP_MAX=45 (with PHASE=1) caps the swing set's hip Kv
 # alone (task argument swing_gain_upper: the stance keeps its damping) and adds _swingkv45 after _phase;
@@ -104,10 +104,10 @@ if [ "$W_TORQUE" != "0" ]; then
   KW+=("\"w_torque_limit\": $W_TORQUE")
   PRIOR_TAG="${PRIOR_TAG}_torque$W_TORQUE"
 fi
-W_TICK=${W_TICK:-0}
-if [ "$W_TICK" != "0" ]; then
-  KW+=("\"w_limit_tick\": $W_TICK")
-  PRIOR_TAG="${PRIOR_TAG}_tick$W_TICK"
+W_HIT=${W_HIT:-0}
+if [ "$W_HIT" != "0" ]; then
+  KW+=("\"w_limit_hit\": $W_HIT")
+  PRIOR_TAG="${PRIOR_TAG}_hit$W_HIT"
 fi
 KV_HIP_MAX=${KV_HIP_MAX:-0}
 if [ "$KV_HIP_MAX" != "0" ]; then

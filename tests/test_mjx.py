@@ -348,6 +348,6 @@ def test_options_only_the_mujoco_backend_runs_are_refused_by_name():
                          ({"gains_in_action": True}, "gains_in_action"),
                          ({"torque_limit_termination": 0.5}, "torque_limit_termination"),
                          ({"w_action_rate": 1.0}, "w_action_rate"), ({"speed_cap": 0.3}, "speed_cap"),
-                         ({"w_limit_tick": 0.5}, "w_limit_tick")):
+                         ({"w_limit_hit": 1.0}, "w_limit_hit")):
         with pytest.raises(ValueError, match=f"{name}=.*MuJoCo backend only"):
             mjx_model.task_params("trot_energy", kwargs)

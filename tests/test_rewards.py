@@ -69,7 +69,7 @@ def test_a_fall_cost_is_paid_once_on_the_failing_step_by_every_variant():
 PER_STEP_COSTS = [
     ("w_torque_limit", 10.0, "torque_excess_integral", 0.05, "torque_limit"),  # N m s beyond 0.9 of the limits
     ("w_action_rate", 2.0, "action_change_sq", 0.25, "action_rate"),  # e.g. one component moved half its box
-    ("w_limit_tick", 0.5, "limit_ticks", 3, "limit_ticks"),  # three 2 ms ticks with a motor at its limit
+    ("w_limit_hit", 2.0, "limit_ticks", 1, "limit_hit"),  # a step with one 2 ms tick at a limit
 ]
 
 

@@ -338,22 +338,23 @@ def test_the_torque_limit_cost_is_the_torque_beyond_the_soft_limit_over_the_step
     assert min(paid) < 0.0  # the start loads some motor beyond half its limit
 
 
-def test_the_limit_tick_cost_counts_the_ticks_at_a_torque_limit_after_the_first_gait_cycle():
-    """Each step pays w_limit_tick per 2 ms tick with a motor at its limit, counted as `torque_limit_share` counts
-    them: none in the first gait cycle (the standing start saturates every gait), and over the episode the cost is
-    -w times the share times the steady ticks."""
-    env = _env("trot_energy_gains", task_kwargs={"w_limit_tick": 0.5})
-    assert "reward_limit_ticks" in env.task.metric_keys
+def test_the_limit_hit_cost_is_paid_once_by_each_step_that_meets_a_torque_limit_after_the_first_gait_cycle():
+    """w_limit_hit is paid by a step with any tick at a motor's limit as `torque_limit_share` counts them (none in
+    the first gait cycle, where the standing start saturates every gait), the same however many ticks: bounded."""
+    env = _env("trot_energy_gains", task_kwargs={"w_limit_hit": 2.0})
+    assert "reward_limit_hit" in env.task.metric_keys
     action = np.concatenate([env.task.nominal_action[:12], GAIN_UPPER])
-    paid = []
-    for step in range(8):
+    paid, ticks, before = [], [], 0
+    for k in range(1, 9):
         env.step(action)
-        paid.append(env.task.metrics["reward_limit_ticks"])
-    steady_ticks = 8 * env.task.config.ticks_per_step - env.task.config.steady_tick
+        paid.append(env.task.metrics["reward_limit_hit"])
+        steady = k * env.task.config.ticks_per_step - env.task.config.steady_tick
+        total = round(env.task.metrics["torque_limit_share"] * steady) if steady > 0 else 0
+        ticks.append(total - before)
+        before = total
     assert paid[:2] == [0.0, 0.0]  # the first gait cycle, 1 s: two 0.5 s steps
-    assert sum(paid) == pytest.approx(-0.5 * env.task.metrics["torque_limit_share"] * steady_ticks, abs=1e-9)
-    assert sum(paid) < 0.0  # the stiffest gains meet a limit in the trot too
-    assert all(p == -0.5 * round(p / -0.5) for p in paid)  # whole ticks
+    assert paid == [-2.0 if n > 0 else 0.0 for n in ticks]
+    assert max(ticks) > 1 and min(paid) == -2.0  # the stiffest gains meet a limit on several ticks of a step
 
 
 def test_with_a_speed_cap_each_step_earns_the_progress_of_the_capped_speed_at_most():

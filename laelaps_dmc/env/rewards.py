@@ -31,14 +31,16 @@ With `w_torque_limit` > 0 (beyond the paper; 0 by default) every variant also pa
 over the step's 8 actuated joints, legged_gym's `torque_limits` term (`_reward_torque_limits`: the torque beyond
 a share of each motor's limit, summed over the joints, times its scale and dt), so that a learner sees the torque
 limit it would otherwise trade for energy (issue 27: a gains learner raises the damping until a hip clips).
-With `w_limit_tick` > 0 (beyond the paper; 0 by default) every variant also pays
-    rew_limit_ticks = -w_limit_tick n_limit
+With `w_limit_hit` > 0 (beyond the paper; 0 by default) every variant also pays
+    rew_limit_hit = -w_limit_hit [n_limit > 0]
 where n_limit is the number of the step's 2 ms ticks after the first gait cycle at which an actuated joint's PV
-torque sits at its limit (the task's count behind `torque_limit_share`). It prices the clip itself, however short:
-the liftoff clip is one tick per leg, whose excess over 0.9 of a hip's 70.21 N m for 2 ms is at most 0.014 N m s,
-too little for `w_torque_limit`'s integral to outweigh the CoT it buys (issue 27), while a torque just under the
-limit costs nothing. Constraints as terminations (`torque_limit_termination`) end the episode on such a step
-instead, which left an exploring learner no whole episode (docs/results.md); this is its dense counterpart.
+torque sits at its limit (the task's count behind `torque_limit_share`): a fixed cost for a step that meets a limit
+at all, however briefly. The liftoff clip is one tick per leg, whose excess over 0.9 of a hip's 70.21 N m for 2 ms
+is at most 0.014 N m s, too little for `w_torque_limit`'s integral to outweigh the CoT it buys (issue 27), while a
+torque just under the limit costs nothing. The cost is bounded (a price per tick was not: an exploring step with
+most of its 250 ticks at a limit then cost a hundred times a step's reward, and the critics' TD error reached 300,
+docs/results.md). Constraints as terminations (`torque_limit_termination`) end the episode on the same event
+instead, which left an exploring learner no whole episode; this is their counterpart on the reward.
 With `w_action_rate` > 0 (beyond the paper; 0 by default) every variant also pays
     rew_action_rate = -w_action_rate sum_j ((a_j - a_prev,j) / (upper_j - lower_j))^2
 over the action's components, each change measured as a share of its box's width (so one weight prices a metre of
@@ -128,8 +130,8 @@ class RewardWeights:
         saturates at the limit).
       w_action_rate: weight of the squared action change between agent steps, as shares of the action box
         [reward units] (beyond the paper; 0: no such term and no `action_rate` channel).
-      w_limit_tick: the cost of each tick of the step, after the first gait cycle, at which a motor sits at its
-        torque limit [reward units per tick] (beyond the paper; 0: no such term and no `limit_ticks` channel).
+      w_limit_hit: the cost of a step in which a motor sat at its torque limit on a tick after the first gait cycle
+        [reward units] (beyond the paper; 0: no such term and no `limit_hit` channel).
       speed_cap: the forward speed [m/s] above which a step's progress earns no more of rew_x (beyond the paper;
         0: no cap, eq. 8 as published).
     """
@@ -144,7 +146,7 @@ class RewardWeights:
     w_torque_limit: float = 0.0
     soft_torque_limit: float = 0.9
     w_action_rate: float = 0.0
-    w_limit_tick: float = 0.0
+    w_limit_hit: float = 0.0
     speed_cap: float = 0.0
 
     def __post_init__(self):
@@ -178,7 +180,7 @@ def progress_terms(step: StepRecord, w: RewardWeights) -> Dict[str, float]:
 def penalty_terms(step: StepRecord, w: RewardWeights) -> Dict[str, float]:
     """The optional costs every variant pays (the module docstring), each present only where its weight is > 0:
     {"fall": -w_fall on the failing step, else 0; "torque_limit": -w_torque_limit * torque_excess_integral;
-    "action_rate": -w_action_rate * action_change_sq; "limit_ticks": -w_limit_tick * limit_ticks}."""
+    "action_rate": -w_action_rate * action_change_sq; "limit_hit": -w_limit_hit if limit_ticks > 0, else 0}."""
     terms = {}
     if w.w_fall > 0:
         terms["fall"] = -w.w_fall if step.failed else 0.0
@@ -186,8 +188,8 @@ def penalty_terms(step: StepRecord, w: RewardWeights) -> Dict[str, float]:
         terms["torque_limit"] = -w.w_torque_limit * step.torque_excess_integral
     if w.w_action_rate > 0:
         terms["action_rate"] = -w.w_action_rate * step.action_change_sq
-    if w.w_limit_tick > 0:
-        terms["limit_ticks"] = -w.w_limit_tick * step.limit_ticks
+    if w.w_limit_hit > 0:
+        terms["limit_hit"] = -w.w_limit_hit if step.limit_ticks > 0 else 0.0
     return terms
 
 
@@ -255,5 +257,5 @@ def get(name: str) -> RewardFn:
 
 def channels(name: str, weights: RewardWeights = RewardWeights()) -> Tuple[str, ...]:
     """The channel names of reward `name` under `weights` (from one call on an all-zero step: the functions are
-    pure; a penalty weight > 0 adds its channel, `fall`, `torque_limit`, `action_rate` or `limit_ticks`)."""
+    pure; a penalty weight > 0 adds its channel, `fall`, `torque_limit`, `action_rate` or `limit_hit`)."""
     return tuple(get(name)(StepRecord(), weights)[1])

@@ -159,8 +159,8 @@ def task_params(task_name: str, task_kwargs: Optional[Dict[str, Any]] = None, mo
     if config.weights.w_action_rate:
         raise ValueError(f"the MJX backend does not run w_action_rate={config.weights.w_action_rate!r} (its agent "
                          "step keeps no previous action; MuJoCo backend only)")
-    if config.weights.w_limit_tick:
-        raise ValueError(f"the MJX backend does not run w_limit_tick={config.weights.w_limit_tick!r} (it does not count "
+    if config.weights.w_limit_hit:
+        raise ValueError(f"the MJX backend does not run w_limit_hit={config.weights.w_limit_hit!r} (it does not count "
                          "the ticks at a torque limit; MuJoCo backend only)")
     if config.leg_groups != "leg":
         raise ValueError(f"the MJX backend takes eq. (10)'s action, one (x0, y0, a) per leg, not "
